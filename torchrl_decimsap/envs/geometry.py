@@ -1,0 +1,74 @@
+"""Vectorised geometry of the Cooperative Landmarks world: observations and gaps (SPEC.md section 2).
+
+Everything here is pure torch over ``[B, N, ...]``; no pymunk.
+
+Observation layout, per agent: for each entity in order (4 walls top/bottom/left/right, landmarks
+``k = 0..L-1``, the other agents in index order) the distance from the agent's centre to the closest point of
+the entity's solid shape divided by the room size (400), then the bearing of that point relative to the
+agent's heading wrapped to ``[-pi, pi)`` and divided by pi. Values are interleaved ``[d_0, a_0, d_1, a_1, ...]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from .layouts import AGENT_RADIUS, Layout
+
+
+def entity_boxes(layout: Layout, dtype=torch.float32) -> torch.Tensor:
+    """Boxes (xmin, ymin, xmax, ymax) of the walls then the landmarks, ``[4 + L, 4]``."""
+    boxes = list(layout.walls) + [lm.bounds for lm in layout.landmarks]
+    return torch.tensor(boxes, dtype=dtype)
+
+
+def wrap_angle(angle: torch.Tensor) -> torch.Tensor:
+    """Wrap to ``[-pi, pi)``."""
+    return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
+
+
+def other_agents_index(n_agents: int) -> torch.Tensor:
+    """``[N, N-1]``: for agent n, the indices of the other agents in index order."""
+    idx = torch.arange(n_agents)
+    return torch.stack([torch.cat([idx[:n], idx[n + 1 :]]) for n in range(n_agents)]).reshape(n_agents, -1)
+
+
+def box_gaps(positions: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
+    """Distance from each point to each box (0 inside), ``[..., E]`` for positions ``[..., 2]``."""
+    lo, hi = boxes[:, :2], boxes[:, 2:]
+    closest = torch.maximum(torch.minimum(positions.unsqueeze(-2), hi), lo)
+    return (closest - positions.unsqueeze(-2)).norm(dim=-1)
+
+
+def observe(
+    positions: torch.Tensor,
+    headings: torch.Tensor,
+    boxes: torch.Tensor,
+    others: torch.Tensor,
+    room_size: float = 400.0,
+    agent_radius: float = AGENT_RADIUS,
+) -> torch.Tensor:
+    """The SPEC 2 observation without the goal, ``[B, N, 2 * (4 + L + N - 1)]``.
+
+    Args:
+        positions: ``[B, N, 2]`` agent centres.
+        headings: ``[B, N]`` agent angles (radians, pymunk convention).
+        boxes: ``[E, 4]`` from :func:`entity_boxes`.
+        others: ``[N, N-1]`` from :func:`other_agents_index`.
+    """
+    lo, hi = boxes[:, :2], boxes[:, 2:]
+    p = positions.unsqueeze(-2)  # [B, N, 1, 2]
+    to_box = torch.maximum(torch.minimum(p, hi), lo) - p  # [B, N, E, 2]
+    to_agent = positions[:, others] - p  # [B, N, N-1, 2]
+    vec = torch.cat([to_box, to_agent], dim=-2)  # [B, N, E + N - 1, 2]
+    dist = vec.norm(dim=-1)
+    n_box = boxes.shape[0]
+    dist = torch.cat([dist[..., :n_box], dist[..., n_box:] - agent_radius], dim=-1)
+    bearing = wrap_angle(torch.atan2(vec[..., 1], vec[..., 0]) - headings.unsqueeze(-1))
+    return torch.stack([dist / room_size, bearing / math.pi], dim=-1).flatten(-2)
+
+
+def observation_size(n_landmarks: int, n_agents: int) -> int:
+    """Length of :func:`observe`'s last dimension."""
+    return 2 * (4 + n_landmarks + n_agents - 1)

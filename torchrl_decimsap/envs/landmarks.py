@@ -1,0 +1,191 @@
+"""``LandmarksEnv``: the Cooperative Landmarks world as a batched TorchRL environment (SPEC.md section 2).
+
+The environment knows physics, not goals: it reports each agent's raw observation and the landmarks it
+touched this step, and ends an episode only at the time limit (goals, rewards and per-agent ends are added by
+:class:`~torchrl_decimsap.transforms.GoalConditioning`). Its reward is 0.
+
+Keys (``B = num_envs``, ``N = n_agents``, ``L`` landmarks), see :mod:`torchrl_decimsap.keys`:
+
+- ``("agents", "observation")`` ``[B, N, 2 (4 + L + N - 1)]`` float32 (layout in :mod:`.geometry`);
+- ``("agents", "touches")`` ``[B, N, L]`` bool: touched at any of the step's 10 sub-steps;
+- ``("agents", "position")`` ``[B, N, 2]`` and ``("agents", "heading")`` ``[B, N, 1]`` (radians), for
+  rendering and analysis; policies should read ``observation`` only;
+- ``("agents", "action")`` ``[B, N]``: a categorical of 9, ``3 * force_index + turn_index`` (indices 0, 1, 2
+  mean -1, 0, +1; 4 is the null action), see :func:`~torchrl_decimsap.envs.world.encode_action`;
+- ``("agents", "reward")`` ``[B, N, 1]`` (zeros); root ``done``/``terminated``/``truncated`` ``[B, 1]``.
+
+Placing agents by hand (tests, figures): pass ``("agents", "spawn_position")`` ``[B, N, 2]`` and optionally
+``("agents", "spawn_heading")`` ``[B, N]`` in the tensordict given to :meth:`reset`; only the rows of the
+worlds being reset are used. :meth:`place` does this for you::
+
+    env = LandmarksEnv("landmarks3", num_envs=1)
+    td = env.place([[100.0, 200.0], [300.0, 200.0]], headings=[0.0, 3.14])
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from .. import keys
+from .geometry import observation_size, observe, other_agents_index, wrap_angle
+from .layouts import Layout, get_layout
+from .world import N_ACTIONS, LandmarksWorld
+
+
+class LandmarksEnv(EnvBase):
+    """``num_envs`` Cooperative Landmarks worlds with ``n_agents`` agents each, stepped in one loop.
+
+    Args:
+        layout: a registered layout name (``"landmarks3"``, ``"landmarks6"``) or a :class:`Layout`.
+        num_envs: number of worlds B (the env's batch size).
+        n_agents: agents per world, >= 1 (default 2).
+        max_steps: time limit; defaults to the layout's (250 for landmarks3, 500 for landmarks6).
+        device: where the output tensors live (the physics runs on the CPU).
+        seed: seed of the spawn generator; ``env.set_seed`` changes it.
+    """
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        layout: str | Layout = "landmarks3",
+        num_envs: int = 1,
+        n_agents: int = 2,
+        max_steps: int | None = None,
+        device: str | torch.device = "cpu",
+        seed: int | None = None,
+    ):
+        self.layout = get_layout(layout)
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if not isinstance(n_agents, int) or n_agents < 1:
+            raise ValueError(f"n_agents must be an integer >= 1, got {n_agents!r}")
+        self.max_steps = self.layout.max_steps if max_steps is None else int(max_steps)
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        self.num_envs, self.n_agents, self.n_landmarks = num_envs, n_agents, self.layout.n_landmarks
+        self.world = LandmarksWorld(self.layout, num_envs, n_agents)
+        self._boxes = self.world.boxes.float()
+        self._others = other_agents_index(n_agents)
+        self._steps = torch.zeros(num_envs, dtype=torch.long)
+        self._rng = torch.Generator()
+        self._rng.manual_seed(torch.seed() if seed is None else seed)
+        self._make_specs()
+
+    @property
+    def observation_size(self) -> int:
+        return observation_size(self.n_landmarks, self.n_agents)
+
+    def _make_specs(self) -> None:
+        B, N, L = self.num_envs, self.n_agents, self.n_landmarks
+        group = dict(shape=(B, N), device=self.device)
+        self.observation_spec = Composite(
+            agents=Composite(
+                observation=Unbounded((B, N, self.observation_size), device=self.device),
+                touches=Binary(n=L, shape=(B, N, L), dtype=torch.bool, device=self.device),
+                position=Unbounded((B, N, 2), device=self.device),
+                heading=Unbounded((B, N, 1), device=self.device),
+                **group,
+            ),
+            shape=(B,),
+            device=self.device,
+        )
+        self.action_spec = Composite(
+            agents=Composite(action=Categorical(N_ACTIONS, shape=(B, N), device=self.device), **group),
+            shape=(B,),
+            device=self.device,
+        )
+        self.reward_spec = Composite(
+            agents=Composite(reward=Unbounded((B, N, 1), device=self.device), **group),
+            shape=(B,),
+            device=self.device,
+        )
+        flag = dict(n=2, shape=(B, 1), dtype=torch.bool, device=self.device)
+        self.done_spec = Composite(
+            done=Categorical(**flag), terminated=Categorical(**flag), truncated=Categorical(**flag),
+            shape=(B,), device=self.device,
+        )
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._rng.manual_seed(torch.seed() if seed is None else int(seed))
+
+    # ------------------------------------------------------------------------------------------ reset
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = None if tensordict is None else tensordict.get(keys.RESET, None)
+        env_ids = torch.arange(self.num_envs) if mask is None else mask.reshape(-1).cpu().nonzero().squeeze(-1)
+        if env_ids.numel():
+            positions, headings = self.world.sample_spawn(env_ids.numel(), self._rng)
+            given = None if tensordict is None else tensordict.get(keys.SPAWN_POSITION, None)
+            if given is not None:
+                positions = self._check_placement(given, env_ids)
+                given_h = tensordict.get(keys.SPAWN_HEADING, None)
+                if given_h is not None:
+                    headings = given_h.reshape(self.num_envs, self.n_agents).to(torch.float64).cpu()[env_ids]
+            self.world.reset(env_ids, positions, headings)
+            self._steps[env_ids] = 0
+        false = torch.zeros(self.num_envs, 1, dtype=torch.bool)
+        out = self._output(torch.zeros(self.num_envs, self.n_agents, self.n_landmarks, dtype=torch.bool))
+        out.update({keys.DONE: false, keys.TERMINATED: false.clone(), keys.TRUNCATED: false.clone()})
+        return out.to(self.device) if self.device != torch.device("cpu") else out
+
+    def _check_placement(self, given: torch.Tensor, env_ids: torch.Tensor) -> torch.Tensor:
+        given = torch.as_tensor(given).to(torch.float64).cpu()
+        if given.shape != (self.num_envs, self.n_agents, 2):
+            raise ValueError(
+                f"spawn_position must have shape [num_envs={self.num_envs}, n_agents={self.n_agents}, 2], "
+                f"got {tuple(given.shape)}"
+            )
+        positions = given[env_ids]
+        problem = self.world.placement_error(positions)
+        if problem:
+            raise ValueError(problem)
+        return positions
+
+    def place(self, positions, headings=None, env_ids=None) -> TensorDictBase:
+        """Reset worlds ``env_ids`` (default: all) with agents at ``positions`` (``[N, 2]`` for every world or
+        ``[B, N, 2]``) and ``headings`` (``[N]`` or ``[B, N]``, radians; default: random). Returns the reset
+        tensordict."""
+        B, N = self.num_envs, self.n_agents
+        pos = torch.as_tensor(positions, dtype=torch.float64)
+        if pos.shape == (N, 2):
+            pos = pos.expand(B, N, 2)
+        td = TensorDict({keys.SPAWN_POSITION: pos}, batch_size=[B])
+        if headings is not None:
+            head = torch.as_tensor(headings, dtype=torch.float64)
+            td.set(keys.SPAWN_HEADING, head.expand(B, N) if head.shape == (N,) else head)
+        if env_ids is not None:
+            mask = torch.zeros(B, 1, dtype=torch.bool)
+            mask[torch.as_tensor(env_ids)] = True
+            td.set(keys.RESET, mask)
+        return self.reset(td)
+
+    # ------------------------------------------------------------------------------------------- step
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        actions = tensordict.get(keys.ACTION).reshape(self.num_envs, self.n_agents).cpu().long()
+        touches = self.world.step(actions)
+        self._steps += 1
+        truncated = (self._steps >= self.max_steps).unsqueeze(-1)
+        out = self._output(touches)
+        out.update(
+            {
+                keys.REWARD: torch.zeros(self.num_envs, self.n_agents, 1),
+                keys.DONE: truncated,
+                keys.TERMINATED: torch.zeros_like(truncated),
+                keys.TRUNCATED: truncated.clone(),
+            }
+        )
+        return out.to(self.device) if self.device != torch.device("cpu") else out
+
+    def _output(self, touches: torch.Tensor) -> TensorDict:
+        positions = self.world.positions.float()
+        headings = wrap_angle(self.world.headings).float()
+        obs = observe(positions, headings, self._boxes, self._others, self.layout.room_size)
+        agents = TensorDict(
+            {"observation": obs, "touches": touches, "position": positions, "heading": headings.unsqueeze(-1)},
+            batch_size=[self.num_envs, self.n_agents],
+        )
+        return TensorDict({keys.AGENTS: agents}, batch_size=[self.num_envs])

@@ -1,0 +1,191 @@
+"""Cooperative Landmarks as a PettingZoo ``ParallelEnv`` (SPEC.md sections 2 and 3).
+
+The same world (:class:`~torchrl_decimsap.envs.world.LandmarksWorld`), observations (:mod:`.geometry`) and goal
+rules (:class:`~torchrl_decimsap.goal_episodes.GoalEpisodes`) as the TorchRL stack, for one world::
+
+    import torchrl_decimsap
+    env = torchrl_decimsap.parallel_env("landmarks3", beta=2)
+    obs, infos = env.reset(seed=0, options={"goals": ["110", "110"]})
+    obs, rewards, terminations, truncations, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+
+``reset`` options: ``"goals"`` (one per agent: index, bit-string name or multi-hot; default uniform draws from
+the goal set), ``"positions"`` (``[[x, y], ...]`` one per agent) and ``"headings"`` (radians, one per agent;
+default uniform). An agent leaves ``env.agents`` when its goal is achieved (terminated, its one reward paid)
+but its body stays in the arena as an obstacle; everyone is truncated at the time limit.
+
+Actions: ``Discrete(9)``, ``3 * force_index + turn_index`` with indices 0, 1, 2 meaning -1, 0, +1
+(4 = do nothing). ``infos[agent]`` holds the agent's ``touches`` (bool per landmark) and its ``goal_index``
+(``env.goal_space.names[goal_index]`` is the goal's bit string); tensors only, so TorchRL's
+``PettingZooWrapper`` can carry them.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from ..goal_episodes import GoalEpisodes
+from ..goals import GoalSpace
+from .geometry import observation_size, observe, other_agents_index, wrap_angle
+from .layouts import Layout, get_layout
+from .world import N_ACTIONS, NULL_ACTION, LandmarksWorld
+
+_OPTIONS = ("goals", "positions", "headings")
+
+
+class LandmarksParallelEnv(ParallelEnv):
+    """One Cooperative Landmarks world with goal-conditioned agents. See the module docstring."""
+
+    metadata = {"render_modes": ["rgb_array"], "name": "cooperative_landmarks_v0", "render_fps": 20}
+
+    def __init__(
+        self,
+        layout: str | Layout = "landmarks3",
+        n_agents: int = 2,
+        beta: float = 2.0,
+        goal_set: str = "all",
+        max_steps: int | None = None,
+        observe_other_goals: bool = False,
+        render_mode: str | None = None,
+        seed: int | None = None,
+    ):
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"unknown render_mode {render_mode!r}; allowed: None, 'rgb_array'")
+        self.layout = get_layout(layout)
+        self.goal_space = GoalSpace(self.layout.n_landmarks, beta=beta, goal_set=goal_set)
+        self.world = LandmarksWorld(self.layout, 1, n_agents)
+        self.episodes = GoalEpisodes(self.goal_space, 1, n_agents, observe_other_goals)
+        self.max_steps = self.layout.max_steps if max_steps is None else int(max_steps)
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        self.render_mode = render_mode
+        self.n_agents = n_agents
+        self.possible_agents = [f"agent_{n}" for n in range(n_agents)]
+        self.agents: list[str] = []
+        self._index = {a: n for n, a in enumerate(self.possible_agents)}
+        self._boxes = self.world.boxes.float()
+        self._others = other_agents_index(n_agents)
+        self._rng = torch.Generator()
+        self._rng.manual_seed(torch.seed() if seed is None else seed)
+        size = observation_size(self.layout.n_landmarks, n_agents) + self.episodes.goal_size
+        # distances lie in [0, sqrt(2)] (a little below 0 while two agents press into each other), bearings
+        # in [-1, 1), goals in {0, 1}
+        self._observation_space = spaces.Box(-1.0, 1.5, shape=(size,), dtype=np.float32)
+        self._action_space = spaces.Discrete(N_ACTIONS)
+        self.state_space = spaces.Box(-np.inf, np.inf, shape=(5 * n_agents,), dtype=np.float32)
+        self._steps = 0
+        self._touches = torch.zeros(1, n_agents, self.layout.n_landmarks, dtype=torch.bool)
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._observation_space
+
+    def action_space(self, agent: str) -> spaces.Discrete:
+        return self._action_space
+
+    # ------------------------------------------------------------------------------------------ reset
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        options = dict(options or {})
+        unknown = sorted(set(options) - set(_OPTIONS))
+        if unknown:  # PettingZoo envs ignore options they do not know (parallel_api_test sends some)
+            warnings.warn(f"reset ignores unknown option(s) {unknown}; known: {list(_OPTIONS)}", stacklevel=2)
+        if seed is not None:
+            self._rng.manual_seed(seed)
+        positions, headings = self.world.sample_spawn(1, self._rng)
+        if options.get("positions") is not None:
+            positions = self._per_agent(options["positions"], "positions", (self.n_agents, 2)).unsqueeze(0)
+            problem = self.world.placement_error(positions)
+            if problem:
+                raise ValueError(problem)
+        if options.get("headings") is not None:
+            headings = self._per_agent(options["headings"], "headings", (self.n_agents,)).unsqueeze(0)
+        if options.get("goals") is not None:
+            goals = self.goal_space.as_index(options["goals"])
+            if goals.shape != (self.n_agents,):
+                raise ValueError(
+                    f"options['goals'] must give one goal per agent ({self.n_agents}), got shape {tuple(goals.shape)}"
+                )
+        else:
+            goals = self.goal_space.sample((self.n_agents,), self._rng)
+        env_ids = torch.zeros(1, dtype=torch.long)
+        self.world.reset(env_ids, positions, headings)
+        self.episodes.start(env_ids, goals.unsqueeze(0))
+        self._steps = 0
+        self._touches.zero_()
+        self.agents = list(self.possible_agents)
+        return self._observations(), self._infos()
+
+    def _per_agent(self, value, name: str, shape: tuple) -> torch.Tensor:
+        t = torch.as_tensor(value, dtype=torch.float64)
+        if t.shape != shape:
+            raise ValueError(f"options[{name!r}] must have shape {list(shape)}, got {list(t.shape)}")
+        return t
+
+    # ------------------------------------------------------------------------------------------- step
+    def step(self, actions: dict):
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        act = torch.full((1, self.n_agents), NULL_ACTION, dtype=torch.long)
+        for agent, a in actions.items():
+            if agent not in self._index:
+                raise ValueError(f"unknown agent {agent!r}; agents: {self.possible_agents}")
+            a = int(a)
+            if not 0 <= a < N_ACTIONS:
+                raise ValueError(f"action {a} of {agent} is not in Discrete({N_ACTIONS}): allowed 0..{N_ACTIONS - 1}")
+            act[0, self._index[agent]] = a
+        live = list(self.agents)
+        self._touches = self.world.step(self.episodes.null_finished(act))
+        reward, _ = self.episodes.step(self._touches)
+        self._steps += 1
+        truncated = self._steps >= self.max_steps
+        done = self.episodes.done[0]
+        rewards = {a: float(reward[0, self._index[a]]) for a in live}
+        terminations = {a: bool(done[self._index[a]]) for a in live}
+        truncations = {a: truncated for a in live}
+        observations, infos = self._observations(live), self._infos(live)
+        self.agents = [a for a in live if not (terminations[a] or truncated)]
+        return observations, rewards, terminations, truncations, infos
+
+    # ------------------------------------------------------------------------------------- read-outs
+    def _observations(self, agents: list[str] | None = None) -> dict:
+        obs = observe(self.world.positions.float(), wrap_angle(self.world.headings).float(), self._boxes,
+                      self._others, self.layout.room_size)
+        obs = torch.cat([obs, self.episodes.goal_observation()], dim=-1)[0].numpy()
+        return {a: obs[self._index[a]] for a in (agents if agents is not None else self.agents)}
+
+    def _infos(self, agents: list[str] | None = None) -> dict:
+        touches = self._touches[0].numpy()
+        goals = self.episodes.goal_index[0].tolist()
+        return {
+            a: {"touches": touches[self._index[a]].copy(), "goal_index": np.int64(goals[self._index[a]])}
+            for a in (agents if agents is not None else self.agents)
+        }
+
+    def state(self) -> np.ndarray:
+        """Positions, headings and velocities of all agents, flat (float32)."""
+        w = self.world
+        return torch.cat([w.positions[0], wrap_angle(w.headings[0]).unsqueeze(-1), w.velocities[0]], -1).flatten().float().numpy()
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from .render import render_world
+
+        return render_world(self.layout, self.world.positions[0], self.world.headings[0], touches=self._touches[0])
+
+    def close(self) -> None:
+        pass
+
+
+def parallel_env(layout: str | Layout = "landmarks3", **kwargs) -> LandmarksParallelEnv:
+    """The Cooperative Landmarks ``ParallelEnv``; keyword arguments as :class:`LandmarksParallelEnv`."""
+    return LandmarksParallelEnv(layout, **kwargs)
+
+
+def env(layout: str | Layout = "landmarks3", **kwargs):
+    """The same environment through PettingZoo's AEC API (``parallel_to_aec``)."""
+    return parallel_to_aec(parallel_env(layout, **kwargs))

@@ -1,0 +1,31 @@
+"""TensorDict keys used on the wire (DESIGN.md, "Names on the wire").
+
+Every module imports its keys from here; no key string is spelled twice.
+"""
+
+AGENTS = "agents"
+
+# root, [B, 1]
+DONE = "done"
+TERMINATED = "terminated"
+TRUNCATED = "truncated"
+RESET = "_reset"
+
+# group "agents", [B, N, ...]
+OBSERVATION = (AGENTS, "observation")
+ACTION = (AGENTS, "action")
+REWARD = (AGENTS, "reward")
+TOUCHES = (AGENTS, "touches")
+POSITION = (AGENTS, "position")
+HEADING = (AGENTS, "heading")
+AGENT_DONE = (AGENTS, "done")
+AGENT_TERMINATED = (AGENTS, "terminated")
+EPISODE_REWARD = (AGENTS, "episode_reward")
+GOAL = (AGENTS, "goal")
+GOAL_INDEX = (AGENTS, "goal_index")
+MESSAGE = (AGENTS, "message")
+IS_LEADER = (AGENTS, "is_leader")
+
+# optional inputs of reset: place agents at given poses (tests, figures)
+SPAWN_POSITION = (AGENTS, "spawn_position")
+SPAWN_HEADING = (AGENTS, "spawn_heading")
