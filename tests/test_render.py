@@ -32,9 +32,8 @@ def test_landmarks_and_agents(name, size):
     assert frame.shape == (size, size, 3) and frame.dtype == np.uint8
     for lm in layout.landmarks:
         assert pixel(frame, *lm.center, size=size) == lm.color
-    # the heading line starts at the centre, so look at the fill a little off it, opposite the heading
-    assert pixel(frame, 100 - 8, 200, size=size) == AGENT_PALETTE[0]
-    assert pixel(frame, 300, 200 - 8, size=size) == AGENT_PALETTE[1]
+    for n, (x, y) in enumerate(POSITIONS):
+        assert pixel(frame, x, y, size=size) == AGENT_PALETTE[n]
     assert pixel(frame, 200, 300, size=size) == FLOOR_COLOR
 
 
@@ -45,9 +44,9 @@ def test_agent_centre_colour_and_input_types(inputs):
     if inputs == "list":
         pos, head = pos.tolist(), head.tolist()
     frame = render_world(layout, pos, head)
-    # the line runs from the centre towards -x: the pixel right of the centre keeps the fill colour
     for n, (x, y) in enumerate(POSITIONS):
-        assert pixel(frame, x + 2, y) == AGENT_PALETTE[n]
+        assert pixel(frame, x, y) == AGENT_PALETTE[n]
+        assert pixel(frame, x + 8, y) == AGENT_PALETTE[n]
         assert pixel(frame, x - 12, y) == (0, 0, 0)
 
 
@@ -55,9 +54,9 @@ def test_many_agents_cycle_the_palette():
     layout = get_layout("landmarks3")
     n = len(AGENT_PALETTE) + 1
     pos = [[60.0 + 36 * k, 200.0] for k in range(n)]
-    frame = render_world(layout, pos, [-math.pi / 2] * n)  # lines point up; centres below them keep the fill
+    frame = render_world(layout, pos, [-math.pi / 2] * n)
     for k in range(n):
-        assert pixel(frame, pos[k][0], pos[k][1] + 4) == AGENT_PALETTE[k % len(AGENT_PALETTE)]
+        assert pixel(frame, *pos[k]) == AGENT_PALETTE[k % len(AGENT_PALETTE)]
 
 
 @pytest.mark.parametrize("heading, dx, dy", [(0.0, 12, 0), (math.pi / 2, 0, 12)])
@@ -65,6 +64,7 @@ def test_heading_line(heading, dx, dy):
     layout = get_layout("landmarks3")
     x, y = 200.0, 200.0
     frame = render_world(layout, [[x, y]], [heading])
+    assert pixel(frame, x, y) == AGENT_PALETTE[0]
     assert pixel(frame, x + dx, y + dy) == (0, 0, 0)
     assert pixel(frame, x - dx, y - dy) == AGENT_PALETTE[0]  # the other side is not drawn
     if heading == math.pi / 2:  # pointing to larger y: the line is in the rows below the centre
@@ -76,8 +76,8 @@ def test_heading_line(heading, dx, dy):
 def test_walls_and_touch_outline():
     layout = get_layout("landmarks3")
     frame = render_world(layout, [[200.0, 200.0]], [0.0], touches=[[False, True, False]])
-    wall = tuple(int(v) for v in frame[1, 200])
-    assert wall != FLOOR_COLOR and wall == tuple(int(v) for v in frame[200, 398])
+    wall = pixel(frame, 100, 1)  # top wall, left of the blue landmark
+    assert wall not in (FLOOR_COLOR, (0, 0, 0)) and wall == pixel(frame, 200, 398) == pixel(frame, 1, 200)
     assert pixel(frame, 200, 200 - 16 + 0.5) == (255, 255, 255)  # the outline on the rim
     plain = render_world(layout, [[200.0, 200.0]], [0.0])
     assert pixel(plain, 200, 200 - 16 + 0.5) != (255, 255, 255)

@@ -104,6 +104,8 @@ class GoalSpace:
     def as_index(self, goals) -> torch.Tensor:
         """Goal indices from indices, bit-string names or multi-hot vectors (a tensor or nested lists).
 
+        Integer input is read as indices; multi-hot goals are float or bool.
+
         Raises ``ValueError`` naming the bad goal when one is not in this goal set.
         """
         if isinstance(goals, str) or (isinstance(goals, (list, tuple)) and goals and _all_str(goals)):

@@ -148,12 +148,18 @@ class LandmarksEnv(EnvBase):
     def place(self, positions, headings=None, env_ids=None) -> TensorDictBase:
         """Reset worlds ``env_ids`` (default: all) with agents at ``positions`` (``[N, 2]`` for every world or
         ``[B, N, 2]``) and ``headings`` (``[N]`` or ``[B, N]``, radians; default: random). Returns the reset
-        tensordict."""
+        tensordict (the other worlds' rows show their current state)."""
         B, N = self.num_envs, self.n_agents
         pos = torch.as_tensor(positions, dtype=torch.float64)
         if pos.shape == (N, 2):
             pos = pos.expand(B, N, 2)
-        td = TensorDict({keys.SPAWN_POSITION: pos}, batch_size=[B])
+        if pos.shape != (B, N, 2):
+            raise ValueError(
+                f"positions must have shape [n_agents={N}, 2] or [num_envs={B}, n_agents={N}, 2], "
+                f"got {list(pos.shape)}"
+            )
+        td = self._output(torch.zeros(B, N, self.n_landmarks, dtype=torch.bool))  # the other worlds, as they are
+        td.set(keys.SPAWN_POSITION, pos)
         if headings is not None:
             head = torch.as_tensor(headings, dtype=torch.float64)
             td.set(keys.SPAWN_HEADING, head.expand(B, N) if head.shape == (N,) else head)

@@ -104,7 +104,10 @@ class LandmarksParallelEnv(ParallelEnv):
         if options.get("headings") is not None:
             headings = self._per_agent(options["headings"], "headings", (self.n_agents,)).unsqueeze(0)
         if options.get("goals") is not None:
-            goals = self.goal_space.as_index(options["goals"])
+            goals = options["goals"]
+            if not isinstance(goals, str) and np.ndim(goals) == 2:  # one multi-hot row per agent, ints or not
+                goals = np.asarray(goals, dtype=np.float32)
+            goals = self.goal_space.as_index(goals)
             if goals.shape != (self.n_agents,):
                 raise ValueError(
                     f"options['goals'] must give one goal per agent ({self.n_agents}), got shape {tuple(goals.shape)}"

@@ -8,8 +8,9 @@ Colours: the floor is dark grey, the four walls (boxes 10 thick centred on the r
 landmark is filled with its layout colour (SPEC.md section 2, see :mod:`.layouts`): ``landmarks3`` has red
 (255, 0, 0), blue (0, 0, 255) and white; ``landmarks6`` red, green (0, 255, 0), white, cyan (0, 255, 255), blue
 and purple (150, 0, 200). Agents are circles of radius 16 filled from :data:`AGENT_PALETTE` (agent ``n`` gets
-colour ``n % len(AGENT_PALETTE)``) with a black line from the centre to the rim along the heading; an agent that
-touches a landmark gets a thin white outline.
+colour ``n % len(AGENT_PALETTE)``) with a black line along the heading from the centre (starting a quarter
+radius out, so that the centre pixel keeps the agent's colour) to the rim; an agent that touches a landmark gets a
+thin white outline.
 """
 
 from __future__ import annotations
@@ -45,7 +46,9 @@ def _as_numpy(x: Any) -> np.ndarray:
     return np.asarray(x, dtype=np.float64)
 
 
-def render_world(layout: Layout, positions: Any, headings: Any, size: int = 400, touches: Any = None) -> np.ndarray:
+def render_world(
+    layout: Layout, positions: Any, headings: Any, size: int = 400, touches: Any = None
+) -> np.ndarray:
     """RGB uint8 image ``[size, size, 3]`` of one world.
 
     Args:
@@ -81,8 +84,8 @@ def render_world(layout: Layout, positions: Any, headings: Any, size: int = 400,
         outline, width = (TOUCH_COLOR, max(1, round(scale))) if touch else (None, 0)
         draw.ellipse([x - r, y - r, x + r, y + r], fill=AGENT_PALETTE[n % len(AGENT_PALETTE)],
                      outline=outline, width=width)
-        tip = (x + r * math.cos(h), y + r * math.sin(h))
-        draw.line([(x, y), tip], fill=HEADING_COLOR, width=line_width)
+        dx, dy = r * math.cos(h), r * math.sin(h)  # starts a quarter radius out: the centre keeps the fill
+        draw.line([(x + dx / 4, y + dy / 4), (x + dx, y + dy)], fill=HEADING_COLOR, width=line_width)
     return np.asarray(image, dtype=np.uint8).copy()
 
 
