@@ -1,0 +1,39 @@
+"""The package surface: exports, the env configs, the demo and the benchmark entry point."""
+
+import json
+
+import yaml
+
+import torchrl_decimsap
+from torchrl_decimsap import bench, demo
+from torchrl_decimsap.envs import LandmarksEnv
+
+from pathlib import Path
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def test_env_configs_build_envs():
+    for name in ("landmarks3", "landmarks6"):
+        cfg = yaml.safe_load((CONF / "env" / f"{name}.yaml").read_text())
+        env = LandmarksEnv(**{**cfg, "num_envs": 2})
+        assert env.layout.name == name and env.max_steps == cfg["max_steps"]
+
+
+def test_bench_env_prints_json_lines(capsys):
+    bench.main(["env", "--layout", "landmarks3", "--num-envs", "4", "--seconds", "0.2", "--in-process"])
+    row = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for key in ("layout", "num_envs", "n_agents", "env_steps_per_s", "agent_steps_per_s", "peak_rss_mb"):
+        assert key in row
+    assert row["env_steps_per_s"] > 0 and row["num_envs"] == 4
+
+
+def test_demo_writes_a_gif(tmp_path, capsys):
+    demo.main(["--out", str(tmp_path), "--seconds", "0.2"])
+    assert (tmp_path / "episode_landmarks3.gif").stat().st_size > 1000
+    assert "env_steps_per_s" in capsys.readouterr().out
+
+
+def test_top_level_exports():
+    for name in ("LandmarksEnv", "GoalSpace", "GoalConditioning", "parallel_env", "Layout", "register_layout"):
+        assert hasattr(torchrl_decimsap, name)
