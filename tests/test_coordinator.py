@@ -1,0 +1,128 @@
+"""GoalCoordinator on the env stack: specs, alignment, partial resets, seeding, checkpoints, evaluation."""
+
+import pytest
+import torch
+from torchrl.collectors import Collector
+from torchrl.envs.utils import check_env_specs
+
+from torchrl_decimsap import GoalCoordinator, GoalSpace, LandmarksEnv, goal_env
+from torchrl_decimsap.measures import finished_episodes, training_measures
+
+STRATEGIES = [("independent", {}), ("aligned", {"target_alignment": 0.5}), ("centralized", {}),
+              ("both_goals", {}), ("gcg", {})]
+
+
+def make(strategy="gcg", num_envs=8, max_steps=20, seed=0, layout="landmarks3", **kwargs):
+    return goal_env(LandmarksEnv(layout, num_envs=num_envs, seed=seed, max_steps=max_steps), strategy, seed=seed,
+                    **kwargs)
+
+
+@pytest.mark.parametrize("strategy,kwargs", STRATEGIES)
+def test_check_env_specs(strategy, kwargs):
+    env = make(strategy, num_envs=3, **kwargs)
+    check_env_specs(env, seed=0)
+    td = env.reset()
+    assert set(td["agents"].keys()) >= {"goal", "goal_index", "message", "is_leader", "observation"}
+    assert td["agents", "observation"].shape[-1] == (22 if strategy == "both_goals" else 19)
+
+
+def test_alignment_through_the_stack():
+    for strategy, want in (("independent", 1 / 9), ("centralized", 1.0)):
+        env = make(strategy, num_envs=64, max_steps=2)
+        m = training_measures(env.rollout(200, break_when_any_done=False), env.transform[0].goal_space)
+        assert m["train/episodes"] == 64 * 100
+        assert m["train/alignment"] == pytest.approx(want, abs=0.02)
+
+
+def test_gcg_roles_and_messages_are_per_world():
+    td = make("gcg", num_envs=32).reset()
+    assert td["agents", "is_leader"].sum(-1).eq(1).all()
+    msg = td["agents", "message"]
+    assert (msg == msg[:, :1]).all() and (msg >= 0).all() and (msg < 30).all()
+    assert (make("independent").reset()["agents", "message"] == -1).all()
+
+
+def test_partial_reset_leaves_other_worlds_alone():
+    env = make("gcg", num_envs=16)
+    td = env.reset()
+    before = {k: td["agents", k].clone() for k in ("goal_index", "message", "is_leader")}
+    mask = torch.zeros(16, 1, dtype=torch.bool)
+    mask[::2] = True
+    td["_reset"] = mask
+    after = env.reset(td)
+    for k, v in before.items():
+        assert torch.equal(after["agents", k][1::2], v[1::2]), k
+    assert not torch.equal(after["agents", "message"][::2], before["message"][::2])
+    assert torch.equal(env.transform[1].episodes.goal_index, after["agents", "goal_index"])
+
+
+def rollout(env, steps, seed=0):
+    torch.manual_seed(seed)  # random actions: goals can end episodes early
+    return env.rollout(steps, break_when_any_done=False)
+
+
+def test_same_seed_same_goals():
+    a = rollout(make("aligned", seed=3, target_alignment=0.5), 60)
+    b = rollout(make("aligned", seed=3, target_alignment=0.5), 60)
+    c = rollout(make("aligned", seed=4, target_alignment=0.5), 60)
+    assert torch.equal(a["agents", "goal_index"], b["agents", "goal_index"])
+    assert not torch.equal(a["agents", "goal_index"], c["agents", "goal_index"])
+
+
+def test_state_dict_round_trip():
+    env = make("gcg", sampler="learning_progress", sampler_kwargs={"window": 5})
+    coord = env.transform[0]
+    coord.strategy.matrices.uniform_(generator=torch.Generator().manual_seed(0))
+    batch = rollout(env, 100)
+    coord.update(batch)
+    assert coord.sampler.counts.sum() == 2 * finished_episodes(batch).batch_size[0] >= 2 * 8 * 5
+    state = coord.state_dict()
+    fresh = make("gcg", sampler="learning_progress", sampler_kwargs={"window": 5}, seed=9).transform[0]
+    fresh.load_state_dict(state)
+    assert torch.equal(fresh.strategy.matrices, coord.strategy.matrices)
+    assert torch.equal(fresh.sampler.history, coord.sampler.history)
+    gen_a, gen_b = coord.strategy.assign(50, coord.sampler, coord._rng), fresh.strategy.assign(50, fresh.sampler, fresh._rng)
+    assert torch.equal(gen_a.goal_index, gen_b.goal_index) and torch.equal(gen_a.message, gen_b.message)
+
+
+def test_evaluation_hands_everyone_the_goal_and_freezes_learning():
+    env = make("gcg", num_envs=4, max_steps=5)
+    coord = env.transform[0]
+    coord.strategy.matrices.fill_(1.0)  # random actions earn nothing, so an update decays the matrices
+    matrices = coord.strategy.matrices.clone()
+    coord.evaluate("101")
+    batch = env.rollout(30, break_when_any_done=False)
+    assert (batch["agents", "goal_index"] == 4).all() and (batch["agents", "message"] == -1).all()
+    assert coord.update(batch) == {} and torch.equal(coord.strategy.matrices, matrices)
+    coord.stop_evaluation()
+    coord.update(batch)
+    assert not torch.equal(coord.strategy.matrices, matrices)
+
+
+def test_collector_batches_count_cut_episodes_when_they_finish():
+    env = make("independent", num_envs=4, max_steps=7)
+    collector = Collector(env, policy=None, frames_per_batch=4 * 5, total_frames=4 * 5 * 7)
+    counted = 0
+    for batch in collector:
+        eps = finished_episodes(batch)
+        counted += eps.batch_size[0]
+    collector.shutdown()
+    assert counted == 4 * 5  # 35 steps per world, one episode every 7
+
+
+def test_minibatch_schedule_updates_only_through_update_game():
+    env = make("gcg", num_envs=8, max_steps=5, schedule="minibatch")
+    coord = env.transform[0]
+    coord.strategy.matrices.fill_(1.0)  # random actions earn nothing, so an update decays the matrices
+    batch = rollout(env, 20)
+    coord.update(batch)
+    assert (coord.strategy.matrices == 1.0).all()
+    for mb in batch.reshape(-1).split(40):
+        coord.update_game(mb)
+    assert (coord.strategy.matrices < 1.0).all()
+
+
+def test_coordinator_shape_mismatch():
+    coord = GoalCoordinator.make("independent", GoalSpace(3), n_agents=2, num_envs=4)
+    with pytest.raises(ValueError, match="coordinator built for 4 worlds of 2 agents, env has 8 of 2"):
+        goal_env(LandmarksEnv("landmarks3", num_envs=8), coord).reset()

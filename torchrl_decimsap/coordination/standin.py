@@ -1,0 +1,81 @@
+"""The coordination game alone, with the environment replaced by a stand-in reward (SPEC.md section 4).
+
+A test of the game's mechanics, not of training: in training, alignment co-evolves with the policies. Each
+"update" hands out goals for ``episodes`` episodes, pays every agent the stand-in reward and lets the strategy
+learn from those episodes:
+
+- ``cooperative``: cooperative goals only; every agent gets 1 when all agents hold the same goal, else 0;
+- ``all``: all goals; an individual goal pays a sure 1/beta, a cooperative goal 1 when all agents share it.
+
+    python -m torchrl_decimsap.coordination.standin            # the table in docs/COORDINATION.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import torch
+from tensordict import TensorDict
+
+from ..goals import GoalSpace
+from ..measures import alignment
+from ..samplers import UniformSampler
+from . import make_strategy
+
+
+def standin_reward(goal_index: torch.Tensor, goal_space: GoalSpace) -> torch.Tensor:
+    """``[E, N]``: 1/beta for an individual goal, 1 for a cooperative goal held by every agent, else 0."""
+    shared = (goal_index == goal_index[:, :1]).all(-1, keepdim=True)
+    coop = goal_space.is_cooperative[goal_index]
+    return torch.where(coop, shared.float(), goal_space.reward(goal_index))
+
+
+def play(goal_space: GoalSpace, n_agents: int = 2, updates: int = 20, episodes: int = 500, seed: int = 0,
+         strategy: str = "gcg", **strategy_kwargs) -> list[float]:
+    """Alignment of the episodes of each update."""
+    gen = torch.Generator().manual_seed(seed)
+    game = make_strategy(strategy, goal_space, n_agents, **strategy_kwargs)
+    sampler = UniformSampler(n_agents, goal_space.n_goals)
+    out = []
+    for _ in range(updates):
+        a = game.assign(episodes, sampler, gen)
+        reward = standin_reward(a.goal_index, goal_space)
+        game.update(TensorDict({"goal_index": a.goal_index, "message": a.message, "is_leader": a.is_leader,
+                                "episode_reward": reward}, batch_size=a.goal_index.shape))
+        out.append(alignment(a.goal_index, goal_space))
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m torchrl_decimsap.coordination.standin", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--landmarks", type=int, default=6)
+    parser.add_argument("--updates", type=int, default=50)
+    parser.add_argument("--episodes", type=int, default=500)
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--betas", type=float, nargs="+", default=[2.0, 4.0, 8.0])
+    parser.add_argument("--messages", type=int, nargs="+", default=[21, 30, 40])
+    parser.add_argument("--keep-unvisited", action="store_true")
+    args = parser.parse_args(argv)
+    import warnings
+
+    warnings.simplefilter("ignore")
+    coop = GoalSpace(args.landmarks, goal_set="cooperative")
+    for m in args.messages:
+        runs = [play(coop, updates=args.updates, episodes=args.episodes, seed=s, messages=m,
+                     keep_unvisited=args.keep_unvisited) for s in range(args.seeds)]
+        print(json.dumps({"goal_set": "cooperative", "messages": m, "final_alignment": [round(r[-1], 3) for r in runs],
+                          "updates_to_0.95": [next((i + 1 for i, a in enumerate(r) if a >= 0.95), None) for r in runs]}))
+    for beta in args.betas:
+        space = GoalSpace(args.landmarks, beta=beta)
+        for m in args.messages:
+            runs = [play(space, updates=args.updates, episodes=args.episodes, seed=s, messages=m,
+                         keep_unvisited=args.keep_unvisited) for s in range(args.seeds)]
+            print(json.dumps({"goal_set": "all", "beta": beta, "messages": m,
+                              "final_alignment": [round(r[-1], 3) for r in runs],
+                              "mean": round(sum(r[-1] for r in runs) / len(runs), 3)}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,134 @@
+"""Goal-coordination strategies without communication (SPEC.md section 4; paper section 5.2, appendix C).
+
+Each strategy decides, before each training episode, which goal every agent pursues; it draws goals from the
+agents' own samplers (:mod:`torchrl_decimsap.samplers`). A strategy returns an :class:`Assignment` for ``count``
+episodes at once and may learn from finished episodes (:meth:`CoordinationStrategy.update`).
+
+- ``independent`` (0 % aligned): every agent draws from its own sampler.
+- ``centralized`` (100 %): one goal per episode, drawn from the sampler of an agent chosen uniformly, given to all.
+- ``aligned``: with probability ``p`` the episode is centralized, otherwise independent. The measured alignment
+  is not ``p`` (:func:`alignment_for_p`); ``target_alignment`` picks the ``p`` that gives it (:func:`p_for_alignment`).
+- ``both_goals``: independent draws, and every agent also observes the other agents' goals.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import NamedTuple
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+
+from ..goals import GoalSpace
+from ..samplers import GoalSampler
+
+
+class Assignment(NamedTuple):
+    """Goals, messages (-1: none) and leader flags of ``R`` episodes, each ``[R, N]``."""
+
+    goal_index: torch.Tensor
+    message: torch.Tensor
+    is_leader: torch.Tensor
+
+
+def no_messages(goal_index: torch.Tensor) -> Assignment:
+    return Assignment(goal_index, torch.full_like(goal_index, -1), torch.zeros_like(goal_index, dtype=torch.bool))
+
+
+class CoordinationStrategy(nn.Module, ABC):
+    """How goals are handed out before each episode. Subclass it (and :func:`register_strategy`) to add one."""
+
+    observe_other_goals: bool = False
+    """Whether every agent's observation also carries the other agents' goals (both-goals)."""
+
+    def __init__(self, goal_space: GoalSpace, n_agents: int):
+        super().__init__()
+        self.goal_space, self.n_agents = goal_space, n_agents
+
+    @abstractmethod
+    def assign(self, count: int, sampler: GoalSampler, generator: torch.Generator) -> Assignment:
+        """Goals for ``count`` new episodes."""
+
+    def update(self, episodes: TensorDictBase) -> None:
+        """Learn from finished training episodes (``[E, N]``: goal_index, message, is_leader, episode_reward)."""
+
+    def measures(self) -> dict[str, float]:
+        """Strategy-specific measures to log (the game's agreement, ...)."""
+        return {}
+
+    def centralized(self, count: int, sampler: GoalSampler, generator: torch.Generator) -> torch.Tensor:
+        """``[count, N]``: one goal per episode from a uniformly chosen agent's sampler, given to everyone."""
+        chooser = torch.randint(self.n_agents, (count,), generator=generator)
+        return sampler.sample_for(chooser, generator).unsqueeze(-1).expand(count, self.n_agents).clone()
+
+
+class Independent(CoordinationStrategy):
+    """0 % aligned: autotelic agents sampling their goals independently."""
+
+    def assign(self, count, sampler, generator):
+        return no_messages(sampler.sample(count, generator))
+
+
+class Centralized(CoordinationStrategy):
+    """100 % aligned: a goal drawn for the episode and given to every agent."""
+
+    def assign(self, count, sampler, generator):
+        return no_messages(self.centralized(count, sampler, generator))
+
+
+class BothGoals(Independent):
+    """Independent draws; every agent observes the other agents' goals (policy and critic)."""
+
+    observe_other_goals = True
+
+
+class Aligned(CoordinationStrategy):
+    """x %-aligned: centralized with probability ``p``, else independent.
+
+    Give either ``p`` (a probability) or ``target_alignment`` (the measured alignment wanted; ``p`` follows
+    from :func:`p_for_alignment`, e.g. 0.5 gives p = 0.53846 with 3 landmarks and 0.54347 with 6).
+    """
+
+    def __init__(self, goal_space, n_agents, p: float | None = None, target_alignment: float | None = None):
+        super().__init__(goal_space, n_agents)
+        if (p is None) == (target_alignment is None):
+            raise ValueError("aligned needs exactly one of p (a probability) or target_alignment")
+        if target_alignment is not None:
+            p = p_for_alignment(target_alignment, goal_space, n_agents)
+        if not 0.0 <= p <= 1.0:
+            raise ValueError(f"aligned: p must be in [0, 1], got {p}")
+        self.p = float(p)
+
+    def assign(self, count, sampler, generator):
+        independent = sampler.sample(count, generator)
+        central = self.centralized(count, sampler, generator)
+        together = torch.rand(count, generator=generator) < self.p
+        return no_messages(torch.where(together.unsqueeze(-1), central, independent))
+
+
+def alignment_for_p(p: float, goal_space: GoalSpace, n_agents: int) -> float:
+    """Expected alignment (SPEC 7) of ``aligned(p)`` with uniform samplers (SPEC 4's formula, for N agents).
+
+    A(p) = [p c + (1 - p) c / G^(N-1)] / [p c + (1 - p) (1 - (1 - c)^N)], c the share of cooperative goals.
+    """
+    G, c = goal_space.n_goals, float(goal_space.is_cooperative.float().mean())
+    num = p * c + (1 - p) * c / G ** (n_agents - 1)
+    den = p * c + (1 - p) * (1 - (1 - c) ** n_agents)
+    return num / den
+
+
+def p_for_alignment(target: float, goal_space: GoalSpace, n_agents: int) -> float:
+    """The ``p`` of ``aligned(p)`` whose expected alignment is ``target`` (inverse of :func:`alignment_for_p`)."""
+    if not goal_space.is_cooperative.any():
+        raise ValueError("target_alignment needs cooperative goals; this goal set has none")
+    lowest = alignment_for_p(0.0, goal_space, n_agents)
+    if not lowest <= target <= 1.0:
+        raise ValueError(
+            f"target_alignment {target} is unreachable: with {goal_space.n_goals} goals and {n_agents} agents "
+            f"alignment lies in [{lowest:.5f} (independent), 1.0 (centralized)]"
+        )
+    G, c = goal_space.n_goals, float(goal_space.is_cooperative.float().mean())
+    indep_num, indep_den = c / G ** (n_agents - 1), 1 - (1 - c) ** n_agents
+    # target * (p c + (1-p) indep_den) = p c + (1-p) indep_num, solved for p
+    return (indep_num - target * indep_den) / (target * c - target * indep_den - c + indep_num)

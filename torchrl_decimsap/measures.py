@@ -1,0 +1,107 @@
+"""Training-time measures computed from a collected batch (SPEC.md section 7).
+
+A batch is what a TorchRL collector returns for the goal stack (any leading shape, e.g. ``[B, T]``); its
+finished episodes are the transitions whose ``("next", "done")`` is set, where ``("next", "agents", ...)``
+holds each agent's goal, message, role and ``episode_reward`` (accumulated across batch boundaries by
+:class:`~torchrl_decimsap.transforms.GoalConditioning`, so an episode cut by a batch boundary counts when it
+finishes).
+
+- **alignment**: among finished episodes in which at least one agent holds a cooperative goal, the share in
+  which all agents hold the same goal (independent uniform sampling: 1/9 with 3 landmarks, 1/27 with 6);
+- **per-goal alignment** (cooperative goal g): among finished episodes in which some agent holds g, the share
+  in which every agent holds g;
+- **per-goal reward**: the mean episode reward of the agents that held goal g;
+- **message entropy**: entropy (nats) of the messages used in the finished episodes (gcg only);
+- **normalised reward**: group reward over the best group reward the agents' goals allow (1 per agent on a
+  cooperative goal, 1/beta on an individual one).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+
+from . import keys
+from .goals import GoalSpace
+
+EPISODE_KEYS = ("goal_index", "message", "is_leader", "episode_reward")
+
+
+def finished_episodes(batch: TensorDictBase) -> TensorDict:
+    """``[E, N]``: goal_index, message, is_leader, episode_reward of the episodes that finished in ``batch``."""
+    done = batch.get(("next", keys.DONE)).reshape(-1)
+    agents = batch.get(("next", keys.AGENTS))
+    n_agents = agents.batch_size[-1]
+    flat = agents.reshape(-1, n_agents)
+    present = [k for k in EPISODE_KEYS if k in flat.keys()]
+    out = flat.select(*present)[done]
+    if "episode_reward" in present:
+        out.set("episode_reward", out.get("episode_reward").reshape(out.batch_size))
+    return out
+
+
+def alignment(goal_index: torch.Tensor, goal_space: GoalSpace) -> float:
+    """Share of episodes ``[E, N]`` with all agents on the same goal, among those with a cooperative goal."""
+    coop = goal_space.is_cooperative[goal_index].any(-1)
+    if not coop.any():
+        return math.nan
+    same = (goal_index == goal_index[:, :1]).all(-1)
+    return float(same[coop].float().mean())
+
+
+def per_goal_alignment(goal_index: torch.Tensor, goal_space: GoalSpace) -> dict[str, float]:
+    """Per cooperative goal: share of the episodes where some agent holds it in which every agent holds it."""
+    out = {}
+    for g in goal_space.goal_set_indices("cooperative").tolist():
+        holds = goal_index == g
+        some = holds.any(-1)
+        out[goal_space.names[g]] = float(holds.all(-1)[some].float().mean()) if some.any() else math.nan
+    return out
+
+
+def per_goal_reward(goal_index: torch.Tensor, episode_reward: torch.Tensor, goal_space: GoalSpace) -> dict[str, float]:
+    """Per goal: mean episode reward of the agents that held it (NaN when nobody did)."""
+    out = {}
+    for g, name in enumerate(goal_space.names):
+        mask = goal_index == g
+        out[name] = float(episode_reward[mask].mean()) if mask.any() else math.nan
+    return out
+
+
+def message_entropy(message: torch.Tensor) -> float:
+    """Entropy (nats) of the empirical distribution of the episodes' messages (``[E, N]`` or ``[E]``)."""
+    m = message.reshape(message.shape[0], -1)[:, 0]
+    m = m[m >= 0]
+    if m.numel() == 0:
+        return math.nan
+    p = torch.bincount(m).float()
+    p = p[p > 0] / m.numel()
+    return float(-(p * p.log()).sum())
+
+
+def normalized_reward(goal_index: torch.Tensor, episode_reward: torch.Tensor, goal_space: GoalSpace) -> float:
+    """Mean group reward over mean best group reward of the episodes' goals."""
+    best = goal_space.reward(goal_index).sum(-1).mean()
+    return float(episode_reward.sum(-1).mean() / best)
+
+
+def training_measures(batch: TensorDictBase, goal_space: GoalSpace, prefix: str = "train/") -> dict[str, float]:
+    """All SPEC 7 measures of a batch, named as in ``metrics.jsonl`` (``train/alignment``,
+    ``train/goal/<bits>/alignment``, ``train/goal/<bits>/reward``, ...)."""
+    eps = finished_episodes(batch)
+    out: dict[str, float] = {f"{prefix}episodes": float(eps.batch_size[0])}
+    if eps.batch_size[0] == 0:
+        return out
+    goal, reward = eps.get("goal_index"), eps.get("episode_reward")
+    out[f"{prefix}alignment"] = alignment(goal, goal_space)
+    out[f"{prefix}reward"] = float(reward.sum(-1).mean())
+    out[f"{prefix}reward_normalized"] = normalized_reward(goal, reward, goal_space)
+    if "message" in eps.keys():
+        out[f"{prefix}message_entropy"] = message_entropy(eps.get("message"))
+    for name, value in per_goal_alignment(goal, goal_space).items():
+        out[f"{prefix}goal/{name}/alignment"] = value
+    for name, value in per_goal_reward(goal, reward, goal_space).items():
+        out[f"{prefix}goal/{name}/reward"] = value
+    return out

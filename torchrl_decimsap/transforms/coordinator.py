@@ -1,0 +1,187 @@
+"""``GoalCoordinator``: how agents get their goals before each episode, as a TorchRL transform (SPEC.md 4, 6).
+
+At every full or partial reset the coordinator gives each agent of each resetting world its goal, through its
+strategy (:mod:`torchrl_decimsap.coordination`) and the agents' own goal samplers (:mod:`torchrl_decimsap.samplers`),
+and writes ``("agents", ...)`` ``goal``, ``goal_index``, ``message`` (-1: none) and ``is_leader`` at reset and on
+every step, so collected batches carry them; the other worlds keep theirs. Place it before
+:class:`GoalConditioning`, which reads the goals; :func:`goal_env` builds the whole stack::
+
+    env = goal_env(LandmarksEnv("landmarks3", num_envs=256), strategy="gcg", beta=2, seed=0)
+    batch = env.rollout(250, break_when_any_done=False)
+    env.transform[0].update(batch)      # the game and the samplers learn from the finished episodes
+
+Learning happens only in :meth:`update` (and :meth:`update_game` for the per-minibatch schedule), from the
+training episodes that finished in a batch. :meth:`evaluate` switches to the coordinated evaluation of SPEC 6:
+every agent is handed the same given goal and nothing learns until :meth:`stop_evaluation`.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Binary, Categorical, Composite, Unbounded
+from torchrl.envs import Compose, EnvBase, TransformedEnv
+from torchrl.envs.transforms import Transform
+
+from .. import keys
+from ..coordination import CoordinationStrategy, make_strategy
+from ..goals import GoalSpace
+from ..measures import finished_episodes
+from ..samplers import GoalSampler, make_sampler
+from .goal_conditioning import GoalConditioning
+
+
+class GoalCoordinator(Transform):
+    """Assigns goals, messages and roles at reset; learns from finished episodes in :meth:`update`.
+
+    Args:
+        strategy: a :class:`~torchrl_decimsap.coordination.CoordinationStrategy`.
+        sampler: the agents' goal samplers (a :class:`~torchrl_decimsap.samplers.GoalSampler`, one row per agent).
+        num_envs: number of worlds of the env it is attached to.
+        seed: seed of the coordinator's generator (leaders, messages, draws).
+
+    :meth:`make` builds one from names: ``GoalCoordinator.make("aligned", goal_space, n_agents=2,
+    num_envs=64, target_alignment=0.5)``.
+    """
+
+    def __init__(self, strategy: CoordinationStrategy, sampler: GoalSampler, num_envs: int, seed: int | None = None):
+        super().__init__(in_keys=[], out_keys=[])
+        if sampler.n_agents != strategy.n_agents or sampler.n_goals != strategy.goal_space.n_goals:
+            raise ValueError(
+                f"sampler is for {sampler.n_agents} agents and {sampler.n_goals} goals, strategy for "
+                f"{strategy.n_agents} agents and {strategy.goal_space.n_goals} goals"
+            )
+        self.strategy, self.sampler = strategy, sampler
+        self.goal_space: GoalSpace = strategy.goal_space
+        self.num_envs, self.n_agents = num_envs, strategy.n_agents
+        self._rng = torch.Generator()
+        self._rng.manual_seed(torch.seed() if seed is None else seed)
+        shape = (num_envs, self.n_agents)
+        self.register_buffer("goal_index", torch.zeros(shape, dtype=torch.long))
+        self.register_buffer("message", torch.full(shape, -1, dtype=torch.long))
+        self.register_buffer("is_leader", torch.zeros(shape, dtype=torch.bool))
+        self.eval_goal: int | None = None
+
+    @classmethod
+    def make(cls, strategy: str, goal_space: GoalSpace, n_agents: int, num_envs: int, sampler: str = "uniform",
+             sampler_kwargs: dict | None = None, seed: int | None = None, **strategy_kwargs) -> "GoalCoordinator":
+        """A coordinator from registered names: strategy (``independent``, ``aligned``, ``centralized``,
+        ``both_goals``, ``gcg``) with its keyword arguments, and sampler (``uniform``, ``learning_progress``)."""
+        sampler_obj = make_sampler(sampler, n_agents, goal_space.n_goals, **(sampler_kwargs or {}))
+        return cls(make_strategy(strategy, goal_space, n_agents, **strategy_kwargs), sampler_obj, num_envs, seed)
+
+    @property
+    def observe_other_goals(self) -> bool:
+        return self.strategy.observe_other_goals
+
+    # ------------------------------------------------------------------------------------------- specs
+    def _check_shape(self, shape) -> None:
+        if tuple(shape) != (self.num_envs, self.n_agents):
+            B, N = shape
+            raise ValueError(
+                f"coordinator built for {self.num_envs} worlds of {self.n_agents} agents, env has {B} of {N}"
+            )
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        agents = observation_spec[keys.AGENTS]
+        self._check_shape(agents.shape)
+        B, N = agents.shape
+        device = agents.device
+        agents["goal"] = Unbounded((B, N, self.goal_space.n_landmarks), device=device)
+        agents["goal_index"] = Categorical(self.goal_space.n_goals, shape=(B, N), device=device)
+        agents["message"] = Unbounded((B, N), dtype=torch.long, device=device)
+        agents["is_leader"] = Binary(n=N, shape=(B, N), dtype=torch.bool, device=device)
+        return observation_spec
+
+    # ----------------------------------------------------------------------------------- reset, step
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        self._check_shape(tensordict_reset.get(keys.AGENTS).batch_size)
+        mask = None if tensordict is None else tensordict.get(keys.RESET, None)
+        env_ids = torch.arange(self.num_envs) if mask is None else mask.reshape(-1).cpu().nonzero().squeeze(-1)
+        if env_ids.numel():
+            count = env_ids.numel()
+            if self.eval_goal is not None:
+                goal = torch.full((count, self.n_agents), self.eval_goal, dtype=torch.long)
+                message, leader = torch.full_like(goal, -1), torch.zeros_like(goal, dtype=torch.bool)
+            else:
+                goal, message, leader = self.strategy.assign(count, self.sampler, self._rng)
+            self.goal_index[env_ids], self.message[env_ids], self.is_leader[env_ids] = goal, message, leader
+        return self._write(tensordict_reset)
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        return self._write(next_tensordict)
+
+    def _write(self, td: TensorDictBase) -> TensorDictBase:
+        device = td.get(keys.OBSERVATION).device
+        td.set(keys.GOAL_INDEX, self.goal_index.clone().to(device))
+        td.set(keys.GOAL, self.goal_space.multi_hot(self.goal_index).to(device))
+        td.set(keys.MESSAGE, self.message.clone().to(device))
+        td.set(keys.IS_LEADER, self.is_leader.clone().to(device))
+        return td
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        raise RuntimeError("GoalCoordinator keeps per-world state; use it inside a TransformedEnv")
+
+    # ---------------------------------------------------------------------------------------- learning
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """Learn from the training episodes that finished in a collected ``batch``: every agent's sampler from
+        its own outcomes, and the strategy (the game's matrices, unless its schedule is per minibatch).
+        Does nothing in evaluation mode. Returns the strategy's measures."""
+        if self.eval_goal is not None:
+            return {}
+        episodes = finished_episodes(batch)
+        if episodes.batch_size[0]:
+            self.sampler.update(episodes.get("goal_index"), episodes.get("episode_reward"))
+        if getattr(self.strategy, "schedule", "batch") == "batch":
+            self.strategy.update(episodes)
+        return self.strategy.measures()
+
+    def update_game(self, minibatch: TensorDictBase) -> None:
+        """The authors' schedule: one game update from the episodes that finished in a PPO minibatch."""
+        if self.eval_goal is None and getattr(self.strategy, "schedule", "batch") == "minibatch":
+            self.strategy.update(finished_episodes(minibatch))
+
+    # -------------------------------------------------------------------------------------- evaluation
+    def evaluate(self, goal) -> "GoalCoordinator":
+        """Coordinated evaluation (SPEC 6): from the next reset on, every agent gets ``goal`` (index or name);
+        all learning state is frozen until :meth:`stop_evaluation`."""
+        self.eval_goal = int(self.goal_space.as_index(goal))
+        return self
+
+    def stop_evaluation(self) -> "GoalCoordinator":
+        """Back to training: goals from the strategy again, learning in :meth:`update`."""
+        self.eval_goal = None
+        return self
+
+    # ------------------------------------------------------------------------------------- checkpoints
+    def get_extra_state(self) -> dict:
+        return {"rng": self._rng.get_state(), "eval_goal": self.eval_goal}
+
+    def set_extra_state(self, state: dict) -> None:
+        self._rng.set_state(state["rng"])
+        self.eval_goal = state["eval_goal"]
+
+
+def goal_env(
+    env: EnvBase,
+    strategy: str | GoalCoordinator = "independent",
+    *,
+    beta: float = 2.0,
+    goal_set: str = "all",
+    sampler: str = "uniform",
+    sampler_kwargs: dict | None = None,
+    seed: int | None = None,
+    **strategy_kwargs,
+) -> TransformedEnv:
+    """``env`` (a :class:`~torchrl_decimsap.envs.LandmarksEnv`) + a :class:`GoalCoordinator` + a
+    :class:`GoalConditioning` sharing one goal space; ``transform[0]`` is the coordinator."""
+    base = env.base_env if isinstance(env, TransformedEnv) else env
+    if isinstance(strategy, GoalCoordinator):
+        coordinator = strategy
+    else:
+        goal_space = GoalSpace(base.n_landmarks, beta=beta, goal_set=goal_set)
+        coordinator = GoalCoordinator.make(strategy, goal_space, base.n_agents, base.num_envs, sampler=sampler,
+                                           sampler_kwargs=sampler_kwargs, seed=seed, **strategy_kwargs)
+    conditioning = GoalConditioning(coordinator.goal_space, observe_other_goals=coordinator.observe_other_goals,
+                                    seed=seed)
+    return TransformedEnv(env, Compose(coordinator, conditioning))
