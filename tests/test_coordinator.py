@@ -126,3 +126,14 @@ def test_coordinator_shape_mismatch():
     coord = GoalCoordinator.make("independent", GoalSpace(3), n_agents=2, num_envs=4)
     with pytest.raises(ValueError, match="coordinator built for 4 worlds of 2 agents, env has 8 of 2"):
         goal_env(LandmarksEnv("landmarks3", num_envs=8), coord).reset()
+
+
+def test_episode_reward_at_the_end_of_an_episode_survives_the_auto_reset():
+    env = make("independent", num_envs=64, max_steps=40)
+    torch.manual_seed(0)
+    batch = env.rollout(100, break_when_any_done=False)  # auto-resets finished worlds
+    nxt = batch["next"]
+    total = nxt["agents", "reward"].sum()
+    at_done = nxt["agents", "episode_reward"][nxt["done"].squeeze(-1)].sum()
+    unfinished = nxt["agents", "episode_reward"][:, -1][~nxt["done"][:, -1].squeeze(-1)].sum()
+    assert total > 0 and torch.isclose(total, at_done + unfinished)

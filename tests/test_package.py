@@ -2,22 +2,17 @@
 
 import json
 
-import yaml
-
 import torchrl_decimsap
 from torchrl_decimsap import bench, demo
 from torchrl_decimsap.envs import LandmarksEnv
-
-from pathlib import Path
-
-CONF = Path(__file__).resolve().parents[1] / "conf"
+from torchrl_decimsap.hydra_config import compose_config
 
 
 def test_env_configs_build_envs():
     for name in ("landmarks3", "landmarks6"):
-        cfg = yaml.safe_load((CONF / "env" / f"{name}.yaml").read_text())
-        env = LandmarksEnv(**{**cfg, "num_envs": 2})
-        assert env.layout.name == name and env.max_steps == cfg["max_steps"]
+        cfg = compose_config([f"env={name}"]).env
+        env = LandmarksEnv(cfg.layout, num_envs=2, n_agents=cfg.n_agents, max_steps=cfg.max_steps)
+        assert env.layout.name == name and env.max_steps == {"landmarks3": 250, "landmarks6": 500}[name]
 
 
 def test_bench_env_prints_json_lines(capsys):

@@ -1,5 +1,10 @@
-# Cooperative Landmarks, 3 landmarks (SPEC.md section 2): arguments of torchrl_decimsap.LandmarksEnv
+# Cooperative Landmarks with 3 landmarks (SPEC.md section 2), episodes of 250 steps.
+defaults:
+  - base_env
+  - _self_
+
 layout: landmarks3
 n_agents: 2
 max_steps: 250
 num_envs: 256
+goal_set: all

@@ -171,11 +171,11 @@ class GoalConditioning(Transform):
         td.set(keys.OBSERVATION, torch.cat([obs, ep.goal_observation().to(device)], dim=-1))
         td.set(keys.GOAL, self.goal_space.multi_hot(ep.goal_index).to(device))
         td.set(keys.GOAL_INDEX, ep.goal_index.clone().to(device))
-        terminated = ep.done.unsqueeze(-1).to(device)
+        terminated = ep.done.unsqueeze(-1).to(device, copy=True)  # copies: the buffers change at the next reset
         done = terminated if truncated is None else terminated | truncated.unsqueeze(-2)
         td.set(keys.AGENT_TERMINATED, terminated)
         td.set(keys.AGENT_DONE, done.expand_as(terminated).clone())
-        td.set(keys.EPISODE_REWARD, ep.episode_reward.unsqueeze(-1).to(device))
+        td.set(keys.EPISODE_REWARD, ep.episode_reward.unsqueeze(-1).to(device, copy=True))
         return td
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -1,0 +1,25 @@
+# Root of the Hydra app `python -m torchrl_decimsap.train` (DESIGN.md "Hydra composes it").
+# base_config is the TrainConfig schema (torchrl_decimsap/hydra_config.py): a key it lacks fails at composition.
+# Examples: `coordinator=gcg beta=4`, `env=landmarks6 algorithm=mappo_paper seed=3`, `-m seed=0,1,2`.
+defaults:
+  - base_config
+  - env: landmarks3
+  - coordinator: gcg
+  - algorithm: ippo
+  - model: mlp
+  - sampler: uniform
+  - logger: csv
+  - optional experiment: null
+  - _self_
+
+beta: 2.0
+seed: 0
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${coordinator.strategy}_${env.layout}_b${beta}_s${seed}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}_${coordinator.strategy}_s${seed}
+  job:
+    chdir: false

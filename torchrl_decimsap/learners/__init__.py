@@ -1,0 +1,6 @@
+"""Learners (SPEC.md section 5): per-agent actor/critic networks and PPO from TorchRL's losses."""
+
+from .models import add_critic_inputs, make_actor, make_critic
+from .ppo import PPOLearner
+
+__all__ = ["PPOLearner", "add_critic_inputs", "make_actor", "make_critic"]

@@ -1,0 +1,94 @@
+"""Actor and critic networks (SPEC.md section 5): one set of networks per agent, no parameter sharing.
+
+All agents are evaluated in one batched call (:class:`~torchrl.modules.MultiAgentMLP` with
+``share_params=False`` stacks the agents' weights and vmaps over them). Separate actor and critic networks,
+tanh activations by default.
+
+Critic inputs per algorithm (``("agents", "critic_input")`` is built by :func:`add_critic_inputs`):
+
+- ``ippo``: the agent's own observation (its goal included);
+- ``mappo`` (CTDE): all agents' observations (goals included) and the other agents' actions (one-hot);
+- ``mappo_local``: the agent's own observation and action (one-hot) and the other agents' goals.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.modules import MultiAgentMLP, ProbabilisticActor
+
+from .. import keys
+from ..envs.geometry import other_agents_index
+from ..envs.world import N_ACTIONS
+
+CRITIC_INPUT = (keys.AGENTS, "critic_input")
+STATE_VALUE = (keys.AGENTS, "state_value")
+LOGITS = (keys.AGENTS, "logits")
+ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
+
+
+def _mlp(n_in: int, n_out: int, n_agents: int, hidden: int, layers: int, activation: str, device) -> MultiAgentMLP:
+    return MultiAgentMLP(
+        n_agent_inputs=n_in, n_agent_outputs=n_out, n_agents=n_agents, centralized=False, share_params=False,
+        depth=layers, num_cells=hidden, activation_class=ACTIVATIONS[activation], device=device,
+    )
+
+
+def make_actor(obs_dim: int, n_agents: int, hidden: int = 64, layers: int = 2, activation: str = "tanh",
+               device="cpu") -> ProbabilisticActor:
+    """A categorical policy over the 9 actions from ``("agents", "observation")``."""
+    net = TensorDictModule(
+        _mlp(obs_dim, N_ACTIONS, n_agents, hidden, layers, activation, device),
+        in_keys=[keys.OBSERVATION], out_keys=[LOGITS],
+    )
+    return ProbabilisticActor(
+        net, in_keys={"logits": LOGITS}, out_keys=[keys.ACTION], distribution_class=torch.distributions.Categorical,
+        return_log_prob=True, log_prob_key=(keys.AGENTS, "action_log_prob"),
+    )
+
+
+def critic_input_size(algorithm: str, obs_dim: int, n_agents: int, goal_dim: int) -> int:
+    if algorithm == "ippo":
+        return obs_dim
+    if algorithm == "mappo":
+        return n_agents * obs_dim + (n_agents - 1) * N_ACTIONS
+    if algorithm == "mappo_local":
+        return obs_dim + N_ACTIONS + (n_agents - 1) * goal_dim
+    raise ValueError(f"unknown algorithm {algorithm!r}; allowed: ['ippo', 'mappo', 'mappo_local']")
+
+
+def make_critic(algorithm: str, obs_dim: int, n_agents: int, goal_dim: int, hidden: int = 64, layers: int = 2,
+                activation: str = "tanh", device="cpu") -> TensorDictModule:
+    """A per-agent value network writing ``("agents", "state_value")``."""
+    n_in = critic_input_size(algorithm, obs_dim, n_agents, goal_dim)
+    in_key = keys.OBSERVATION if algorithm == "ippo" else CRITIC_INPUT
+    return TensorDictModule(_mlp(n_in, 1, n_agents, hidden, layers, activation, device), in_keys=[in_key],
+                            out_keys=[STATE_VALUE])
+
+
+def critic_features(algorithm: str, obs: torch.Tensor, action: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    """``[..., N, F]`` critic input from observations ``[..., N, D]``, actions ``[..., N]`` and goals ``[..., N, L]``."""
+    n = obs.shape[-2]
+    others = other_agents_index(n).to(obs.device)
+    onehot = nn.functional.one_hot(action, N_ACTIONS).to(obs.dtype)
+    if algorithm == "mappo":
+        everyone = obs.flatten(-2).unsqueeze(-2).expand(*obs.shape[:-1], n * obs.shape[-1])
+        return torch.cat([everyone, onehot[..., others, :].flatten(-2)], -1)
+    return torch.cat([obs, onehot, goal[..., others, :].flatten(-2)], -1)
+
+
+def add_critic_inputs(algorithm: str, batch: TensorDictBase, actor: nn.Module) -> None:
+    """Write ``("agents", "critic_input")`` at the root and under ``"next"`` of a collected batch (CTDE only).
+
+    The next step's actions come from the policy evaluated on the next observations, so bootstrapping at batch
+    ends and truncations sees an action too.
+    """
+    if algorithm == "ippo":
+        return
+    nxt = batch.get("next")
+    with torch.no_grad():
+        next_action = actor(nxt.select(keys.OBSERVATION).clone()).get(keys.ACTION)
+    for td, action in ((batch, batch.get(keys.ACTION)), (nxt, next_action)):
+        td.set(CRITIC_INPUT, critic_features(algorithm, td.get(keys.OBSERVATION), action, td.get(keys.GOAL)))

@@ -1,0 +1,123 @@
+"""PPO for goal-conditioned agents, assembled from TorchRL's multi-agent PPO losses (SPEC.md section 5).
+
+- IPPO: :class:`~torchrl.objectives.multiagent.IPPOLoss`; CTDE: :class:`~torchrl.objectives.multiagent.MAPPOLoss`
+  (the critic input decides which, see :mod:`.models`);
+- advantages: :class:`~torchrl.objectives.value.MultiAgentGAE` on each agent's own reward and own end
+  (``("agents", "reward" | "done" | "terminated")``), so an agent's return stops when its goal is achieved;
+- an agent's steps after its own episode ended (its actions were nulled) are masked out of every loss term
+  through TorchRL's ``loss_mask_key``, as RLlib drops a finished agent's samples;
+- optional adaptive KL penalty (the authors' RLlib setting: coefficient 0.2, target 0.01; x1.5 when the batch KL
+  exceeds twice the target, x0.5 when under half of it), on top of the clipped objective.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+from torchrl.objectives import ValueEstimators
+from torchrl.objectives.multiagent import IPPOLoss, MAPPOLoss
+
+from .. import keys
+from ..config import AlgorithmConfig
+from .models import LOGITS, STATE_VALUE
+
+VALID = (keys.AGENTS, "valid")
+LOG_PROB = (keys.AGENTS, "action_log_prob")
+
+
+class _KLPenalty:
+    """Mixin: remembers the new action distribution of the last forward for an exact KL to the old one."""
+
+    def _log_weight(self, tensordict, adv_shape):
+        out = super()._log_weight(tensordict, adv_shape=adv_shape)
+        self.last_dist = out[1]
+        return out
+
+
+class IPPOKLLoss(_KLPenalty, IPPOLoss):
+    pass
+
+
+class MAPPOKLLoss(_KLPenalty, MAPPOLoss):
+    pass
+
+
+class PPOLearner(nn.Module):
+    """Per-agent PPO: ``learn(batch)`` runs the epochs over one collected batch and returns its measures.
+
+    Args:
+        cfg: the algorithm settings.
+        actor: the policy (a ``ProbabilisticActor`` writing ``("agents", "action")`` and its log-prob).
+        critic: the value network writing ``("agents", "state_value")``.
+    """
+
+    def __init__(self, cfg: AlgorithmConfig, actor: nn.Module, critic: nn.Module):
+        super().__init__()
+        self.cfg = cfg
+        loss_cls = IPPOKLLoss if cfg.name == "ippo" else MAPPOKLLoss
+        self.loss = loss_cls(
+            actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
+            entropy_bonus=cfg.entropy_coeff > 0, critic_coeff=cfg.critic_coeff,
+            normalize_advantage=cfg.normalize_advantage, normalize_advantage_exclude_dims=(-2,),
+            loss_critic_type="l2",
+        )
+        self.loss.set_keys(
+            reward=keys.REWARD, action=keys.ACTION, done=keys.AGENT_DONE, terminated=keys.AGENT_TERMINATED,
+            value=STATE_VALUE, sample_log_prob=LOG_PROB,
+        )
+        self.loss.make_value_estimator(ValueEstimators.MAGAE, gamma=cfg.gamma, lmbda=cfg.gae_lambda)
+        self.loss.loss_mask_key = VALID
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
+        self.register_buffer("kl_coeff", torch.tensor(float(cfg.kl_coeff)))
+
+    def learn(self, batch: TensorDictBase, coordinator=None, generator: torch.Generator | None = None) -> dict:
+        """PPO epochs over ``batch`` (``[B, T]``); with a per-minibatch game schedule, ``coordinator.update_game``
+        is called on every minibatch."""
+        cfg = self.cfg
+        with torch.no_grad():
+            self.loss.value_estimator(batch, params=self.loss.critic_network_params.detach(),
+                                      target_params=self.loss.target_critic_network_params)
+        batch.set(VALID, ~batch.get(keys.AGENT_DONE))  # the agent's own episode was still running
+        flat = batch.reshape(-1)
+        n = flat.batch_size[0]
+        sums: dict[str, float] = {}
+        count, kls = 0, []
+        for _ in range(cfg.epochs):
+            order = torch.randperm(n, generator=generator)
+            for start in range(0, n - cfg.minibatch_size + 1, cfg.minibatch_size):
+                mb = flat[order[start : start + cfg.minibatch_size]]
+                out = self.loss(mb)
+                loss = out["loss_objective"] + out["loss_critic"]
+                if "loss_entropy" in out.keys():
+                    loss = loss + out["loss_entropy"]
+                kl = self._kl(mb)
+                kls.append(float(kl.detach()))
+                if self.kl_coeff > 0:
+                    loss = loss + self.kl_coeff * kl
+                self.optimizer.zero_grad()
+                loss.backward()
+                if cfg.max_grad_norm:
+                    nn.utils.clip_grad_norm_(self.loss.parameters(), cfg.max_grad_norm)
+                self.optimizer.step()
+                if coordinator is not None:
+                    coordinator.update_game(mb)
+                for k in ("loss_objective", "loss_critic", "clip_fraction"):
+                    sums[k] = sums.get(k, 0.0) + float(out[k])
+                count += 1
+        mean_kl = sum(kls) / max(len(kls), 1)
+        if self.kl_coeff > 0:  # RLlib's adaptive KL coefficient
+            if mean_kl > 2 * cfg.kl_target:
+                self.kl_coeff *= 1.5
+            elif mean_kl < 0.5 * cfg.kl_target:
+                self.kl_coeff *= 0.5
+        out = {f"ppo/{k}": v / max(count, 1) for k, v in sums.items()}
+        out.update({"ppo/kl": mean_kl, "ppo/kl_coeff": float(self.kl_coeff), "ppo/minibatches": count})
+        return out
+
+    def _kl(self, mb: TensorDictBase) -> torch.Tensor:
+        """Exact KL(old || new) of the agents' action distributions, over the valid steps."""
+        old = torch.distributions.Categorical(logits=mb.get(LOGITS))
+        kl = torch.distributions.kl_divergence(old, self.loss.last_dist)
+        valid = mb.get(VALID).squeeze(-1)
+        return (kl * valid).sum() / valid.sum().clamp(min=1)

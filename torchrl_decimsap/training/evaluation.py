@@ -1,0 +1,105 @@
+"""Coordinated evaluation (SPEC.md section 6).
+
+For each goal in goal order every agent is handed that goal and a fixed number of fresh, complete episodes is
+run; all goals run side by side, one world per (goal, episode). No learning, no coordinator or sampler update
+happens here (the evaluation has its own env and never touches the training coordinator). Stochastic actions by
+default, deterministic (the mode) as an option.
+
+Reported, per goal and overall: the group reward (sum over agents), the success rate (every agent achieved the
+goal), the episode length; the normalised reward = mean group reward / mean best group reward over the goals
+(best: N for a cooperative goal, N/beta for an individual one), also split into individual and cooperative
+goals; and the specialization: for each cooperative goal and agent, over the episodes in which the agent
+succeeded, the share that ended at its most frequent landmark, averaged over goals and agents.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torchrl.envs import ExplorationType, TransformedEnv, set_exploration_type
+from torchrl.envs.utils import step_mdp
+
+from .. import keys
+from ..envs import LandmarksEnv
+from ..goals import GoalSpace
+from ..transforms import GoalConditioning
+
+
+class CoordinatedEvaluator:
+    """Runs ``episodes`` fresh episodes per goal of ``goal_space`` with a policy; :meth:`run` returns measures."""
+
+    def __init__(self, layout, n_agents: int, goal_space: GoalSpace, episodes: int = 10, max_steps: int | None = None,
+                 observe_other_goals: bool = False, seed: int = 0, device="cpu"):
+        self.goal_space, self.episodes, self.n_agents = goal_space, episodes, n_agents
+        G = goal_space.n_goals
+        goals = torch.arange(G).repeat_interleave(episodes).unsqueeze(-1).expand(G * episodes, n_agents)
+        self.world_goal = goals[:, 0]
+        base = LandmarksEnv(layout, num_envs=G * episodes, n_agents=n_agents, max_steps=max_steps, device=device,
+                            seed=seed)
+        self.env = TransformedEnv(base, GoalConditioning(goal_space, goals=goals.clone(),
+                                                         observe_other_goals=observe_other_goals))
+        self.max_steps = base.max_steps
+        self.seed = seed
+
+    @torch.no_grad()
+    def run(self, policy, deterministic: bool = False, prefix: str = "eval/") -> dict[str, float]:
+        env, B, N = self.env, self.env.batch_size[0], self.n_agents
+        env.set_seed(self.seed)  # the same start states at every evaluation
+        finished = torch.zeros(B, dtype=torch.bool)
+        group_reward, length = torch.zeros(B), torch.zeros(B)
+        success = torch.zeros(B, dtype=torch.bool)
+        landmark = torch.full((B, N), -1, dtype=torch.long)  # where each agent stood when it succeeded
+        goal_hot = self.goal_space.multi_hot(self.world_goal).bool().unsqueeze(1)  # [B, 1, L]
+        mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
+        td = env.reset()
+        with set_exploration_type(mode):
+            for t in range(self.max_steps):
+                td = env.step(policy(td))
+                nxt = td.get("next")
+                reward = nxt.get(keys.REWARD).squeeze(-1).cpu()
+                hit = (reward > 0) & (landmark < 0) & ~finished.unsqueeze(-1)
+                on_goal = (nxt.get(keys.TOUCHES).cpu() & goal_hot).float().argmax(-1)
+                landmark = torch.where(hit, on_goal, landmark)
+                done = nxt.get(keys.DONE).squeeze(-1).cpu() & ~finished
+                group_reward = torch.where(done, nxt.get(keys.EPISODE_REWARD).squeeze(-1).cpu().sum(-1), group_reward)
+                success = torch.where(done, nxt.get(keys.AGENT_TERMINATED).squeeze(-1).cpu().all(-1), success)
+                length = torch.where(done, torch.tensor(float(t + 1)), length)
+                finished |= done
+                if finished.all():
+                    break
+                td = step_mdp(td)  # no reset: every world plays exactly one episode
+        return self._measures(group_reward, success, length, landmark, prefix)
+
+    def _measures(self, group_reward, success, length, landmark, prefix) -> dict[str, float]:
+        gs, N = self.goal_space, self.n_agents
+        per_goal = lambda x: x.float().view(gs.n_goals, self.episodes).mean(-1)  # noqa: E731
+        reward_g, success_g, length_g = per_goal(group_reward), per_goal(success), per_goal(length)
+        best_g = N * gs.rewards
+        out = {
+            f"{prefix}reward": float(reward_g.mean()),
+            f"{prefix}reward_normalized": float(reward_g.sum() / best_g.sum()),
+            f"{prefix}success_rate": float(success_g.mean()),
+            f"{prefix}episode_length": float(length_g.mean()),
+            f"{prefix}specialization": self._specialization(landmark),
+        }
+        for part, mask in (("individual", gs.is_individual), ("cooperative", gs.is_cooperative)):
+            if mask.any():
+                out[f"{prefix}reward_normalized_{part}"] = float(reward_g[mask].sum() / best_g[mask].sum())
+        for g, name in enumerate(gs.names):
+            out[f"{prefix}goal/{name}/reward"] = float(reward_g[g])
+            out[f"{prefix}goal/{name}/success_rate"] = float(success_g[g])
+            out[f"{prefix}goal/{name}/episode_length"] = float(length_g[g])
+        return out
+
+    def _specialization(self, landmark: torch.Tensor) -> float:
+        gs = self.goal_space
+        shares = []
+        by_goal = landmark.view(gs.n_goals, self.episodes, self.n_agents)
+        for g in gs.goal_set_indices("cooperative").tolist():
+            for n in range(self.n_agents):
+                ended = by_goal[g, :, n]
+                ended = ended[ended >= 0]
+                if ended.numel():
+                    shares.append(float(torch.bincount(ended).max()) / ended.numel())
+        return sum(shares) / len(shares) if shares else math.nan
