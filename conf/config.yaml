@@ -5,10 +5,10 @@ defaults:
   - base_config
   - env: landmarks3
   - coordinator: gcg
-  - algorithm: ippo
   - model: mlp
   - sampler: uniform
   - logger: csv
+  - algorithm: ippo  # after model and env: the *_paper presets also set model.hidden and env.num_envs
   - optional experiment: null
   - _self_
 

@@ -8,6 +8,13 @@ finished worlds like a collector does, and reports env steps/s (world steps), ag
 resident memory. Each configuration runs in its own subprocess so that its ``peak_rss_mb`` is its own.
 ``--stack goals`` (default) measures ``LandmarksEnv`` + ``GoalConditioning``, what training uses;
 ``--stack raw`` the env alone.
+
+    python -m torchrl_decimsap.bench train                    # the default config and the paper preset
+    python -m torchrl_decimsap.bench train --preset default --iterations 10 --override env.num_envs=256
+
+``train`` runs the real training loop (collection + coordinator update + PPO; no evaluation) for a few
+iterations after one warm-up iteration and reports end-to-end env steps/s, the share of time spent collecting,
+and the peak resident memory.
 """
 
 from __future__ import annotations
@@ -70,6 +77,62 @@ def bench_env(layout: str, num_envs: int, n_agents: int, seconds: float, stack: 
     }
 
 
+TRAIN_PRESETS = {"default": [], "paper": ["algorithm=ippo_paper"]}
+
+
+def bench_train(preset: str, iterations: int, overrides: list[str], threads: int = 0) -> dict:
+    """End-to-end training throughput of one configuration in this process."""
+
+    from .hydra_config import compose_config
+    from .learners import add_critic_inputs
+    from .measures import training_measures
+    from .training import build
+    from torchrl.collectors import Collector
+
+    if threads:
+        torch.set_num_threads(threads)
+    cfg = compose_config(TRAIN_PRESETS[preset] + ["logger=none", "progress=false"] + overrides)
+    c = build(cfg)
+    fpb = cfg.algorithm.frames_per_batch
+    collector = Collector(c.env, c.policy, frames_per_batch=fpb, total_frames=fpb * (iterations + 1),
+                          auto_register_policy_transforms=False)
+    collect = learn = 0.0
+    tick = time.perf_counter()
+    for i, batch in enumerate(collector):
+        t0 = time.perf_counter()
+        c.coordinator.update(batch)
+        training_measures(batch, c.goal_space)
+        add_critic_inputs(cfg.algorithm.name, batch, c.actor)
+        c.learner.learn(batch, c.coordinator)
+        collector.update_policy_weights_()
+        t1 = time.perf_counter()
+        if i == 0:  # warm-up
+            start = t1
+        else:
+            collect += t0 - tick
+            learn += t1 - t0
+        tick = time.perf_counter()
+    collector.shutdown()
+    elapsed = time.perf_counter() - start
+    return {
+        "bench": "train", "preset": preset, "overrides": overrides, "layout": cfg.env.layout,
+        "algorithm": cfg.algorithm.name, "num_envs": cfg.env.num_envs, "frames_per_batch": fpb,
+        "epochs": cfg.algorithm.epochs, "minibatch_size": cfg.algorithm.minibatch_size, "hidden": cfg.model.hidden,
+        "iterations": iterations, "env_steps_per_s": round(fpb * iterations / elapsed),
+        "collect_share": round(collect / (collect + learn), 3), "seconds": round(elapsed, 1),
+        "peak_rss_mb": round(peak_rss_mb(), 1), "torch_threads": torch.get_num_threads(),
+        "machine": f"{platform.machine()} {_cores()} cores", "torch": torch.__version__,
+    }
+
+
+def _subprocess_json(code: str) -> str:
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if out.returncode != 0:
+        sys.stderr.write(out.stderr)
+        raise SystemExit(out.returncode)
+    return out.stdout.strip().splitlines()[-1]
+
+
 def _cores() -> int:
     import os
 
@@ -87,7 +150,20 @@ def main(argv: list[str] | None = None) -> None:
     env.add_argument("--seconds", type=float, default=3.0)
     env.add_argument("--stack", choices=["goals", "raw"], default="goals")
     env.add_argument("--in-process", action="store_true", help="run every configuration in this process")
+    tr = sub.add_parser("train", help="end-to-end training env steps/s")
+    tr.add_argument("--preset", nargs="+", choices=sorted(TRAIN_PRESETS), default=["default", "paper"])
+    tr.add_argument("--iterations", type=int, default=None, help="timed iterations (default 8; paper preset 2)")
+    tr.add_argument("--override", nargs="*", default=[], help="Hydra overrides, e.g. env.num_envs=256")
+    tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     args = parser.parse_args(argv)
+
+    if args.what == "train":
+        for preset in args.preset:
+            iters = args.iterations or (2 if preset == "paper" else 8)
+            code = ("import json; from torchrl_decimsap.bench import bench_train; "
+                    f"print(json.dumps(bench_train({preset!r}, {iters}, {args.override!r}, {args.threads})))")
+            print(_subprocess_json(code), flush=True)
+        return
 
     if args.what == "env":
         for layout in args.layout:
@@ -102,11 +178,7 @@ def main(argv: list[str] | None = None) -> None:
                     f"print(json.dumps(bench_env({layout!r}, {num_envs}, {args.n_agents}, {args.seconds}, "
                     f"{args.stack!r})))"
                 )
-                out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-                if out.returncode != 0:
-                    sys.stderr.write(out.stderr)
-                    raise SystemExit(out.returncode)
-                print(out.stdout.strip().splitlines()[-1], flush=True)
+                print(_subprocess_json(code), flush=True)
 
 
 if __name__ == "__main__":

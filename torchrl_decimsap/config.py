@@ -32,7 +32,7 @@ class EnvConfig:
     layout: str = "landmarks3"
     n_agents: int = 2
     max_steps: int | None = None
-    num_envs: int = 64
+    num_envs: int = 128
     goal_set: str = "all"
 
 
@@ -101,8 +101,8 @@ class TrainConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     beta: float = 2.0
     seed: int = 0
-    total_frames: int = 2_000_000
-    eval_every: int = 10
+    total_frames: int = 12_000_000
+    eval_every: int = 25
     """Run the coordinated evaluation every this many iterations (and after the last)."""
     eval_episodes: int = 10
     """Evaluation episodes per goal."""

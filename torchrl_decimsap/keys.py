@@ -10,6 +10,7 @@ DONE = "done"
 TERMINATED = "terminated"
 TRUNCATED = "truncated"
 RESET = "_reset"
+STEP_COUNT = "step_count"
 
 # group "agents", [B, N, ...]
 OBSERVATION = (AGENTS, "observation")

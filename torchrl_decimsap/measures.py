@@ -13,7 +13,10 @@ finishes).
 - **per-goal reward**: the mean episode reward of the agents that held goal g;
 - **message entropy**: entropy (nats) of the messages used in the finished episodes (gcg only);
 - **normalised reward**: group reward over the best group reward the agents' goals allow (1 per agent on a
-  cooperative goal, 1/beta on an individual one).
+  cooperative goal, 1/beta on an individual one);
+- **episode length**: steps of the finished episodes.
+
+Every key is present on every call (NaN when no episode finished), so ``metrics.jsonl`` rows share one shape.
 """
 
 from __future__ import annotations
@@ -39,6 +42,9 @@ def finished_episodes(batch: TensorDictBase) -> TensorDict:
     out = flat.select(*present)[done]
     if "episode_reward" in present:
         out.set("episode_reward", out.get("episode_reward").reshape(out.batch_size))
+    steps = batch.get(("next", keys.STEP_COUNT), None)
+    if steps is not None:
+        out.set("length", steps.reshape(-1)[done].unsqueeze(-1).expand(out.batch_size).clone())
     return out
 
 
@@ -72,7 +78,7 @@ def per_goal_reward(goal_index: torch.Tensor, episode_reward: torch.Tensor, goal
 
 def message_entropy(message: torch.Tensor) -> float:
     """Entropy (nats) of the empirical distribution of the episodes' messages (``[E, N]`` or ``[E]``)."""
-    m = message.reshape(message.shape[0], -1)[:, 0]
+    m = message if message.ndim == 1 else message[:, 0]
     m = m[m >= 0]
     if m.numel() == 0:
         return math.nan
@@ -92,14 +98,14 @@ def training_measures(batch: TensorDictBase, goal_space: GoalSpace, prefix: str 
     ``train/goal/<bits>/alignment``, ``train/goal/<bits>/reward``, ...)."""
     eps = finished_episodes(batch)
     out: dict[str, float] = {f"{prefix}episodes": float(eps.batch_size[0])}
-    if eps.batch_size[0] == 0:
-        return out
-    goal, reward = eps.get("goal_index"), eps.get("episode_reward")
+    nan = math.nan
+    goal, reward, some = eps.get("goal_index"), eps.get("episode_reward"), eps.batch_size[0] > 0
     out[f"{prefix}alignment"] = alignment(goal, goal_space)
-    out[f"{prefix}reward"] = float(reward.sum(-1).mean())
-    out[f"{prefix}reward_normalized"] = normalized_reward(goal, reward, goal_space)
-    if "message" in eps.keys():
-        out[f"{prefix}message_entropy"] = message_entropy(eps.get("message"))
+    out[f"{prefix}reward"] = float(reward.sum(-1).mean()) if some else nan
+    out[f"{prefix}reward_normalized"] = normalized_reward(goal, reward, goal_space) if some else nan
+    lengths = eps.get("length", None)
+    out[f"{prefix}episode_length"] = float(lengths[:, 0].float().mean()) if some and lengths is not None else nan
+    out[f"{prefix}message_entropy"] = message_entropy(eps.get("message")) if "message" in eps.keys() else nan
     for name, value in per_goal_alignment(goal, goal_space).items():
         out[f"{prefix}goal/{name}/alignment"] = value
     for name, value in per_goal_reward(goal, reward, goal_space).items():

@@ -20,3 +20,7 @@ algorithm:
 
 env:
   num_envs: 60
+
+model:  # 2 hidden layers of 256 (SPEC 5)
+  hidden: 256
+  layers: 2

@@ -6,5 +6,5 @@ defaults:
 layout: landmarks3
 n_agents: 2
 max_steps: 250
-num_envs: 256
+num_envs: 128
 goal_set: all

@@ -12,7 +12,8 @@ Keys (``B = num_envs``, ``N = n_agents``, ``L`` landmarks), see :mod:`torchrl_de
   rendering and analysis; policies should read ``observation`` only;
 - ``("agents", "action")`` ``[B, N]``: a categorical of 9, ``3 * force_index + turn_index`` (indices 0, 1, 2
   mean -1, 0, +1; 4 is the null action), see :func:`~torchrl_decimsap.envs.world.encode_action`;
-- ``("agents", "reward")`` ``[B, N, 1]`` (zeros); root ``done``/``terminated``/``truncated`` ``[B, 1]``.
+- ``("agents", "reward")`` ``[B, N, 1]`` (zeros); root ``done``/``terminated``/``truncated`` ``[B, 1]`` and
+  ``step_count`` ``[B, 1]`` (steps since the world's reset).
 
 Placing agents by hand (tests, figures): pass ``("agents", "spawn_position")`` ``[B, N, 2]`` and optionally
 ``("agents", "spawn_heading")`` ``[B, N]`` in the tensordict given to :meth:`reset`; only the rows of the
@@ -33,6 +34,7 @@ from .. import keys
 from .geometry import observation_size, observe, other_agents_index, wrap_angle
 from .layouts import Layout, get_layout
 from .world import N_ACTIONS, LandmarksWorld
+from ..seeding import make_generator
 
 
 class LandmarksEnv(EnvBase):
@@ -72,8 +74,7 @@ class LandmarksEnv(EnvBase):
         self._boxes = self.world.boxes.float()
         self._others = other_agents_index(n_agents)
         self._steps = torch.zeros(num_envs, dtype=torch.long)
-        self._rng = torch.Generator()
-        self._rng.manual_seed(torch.seed() if seed is None else seed)
+        self._rng = make_generator(seed)
         self._make_specs()
 
     @property
@@ -91,6 +92,7 @@ class LandmarksEnv(EnvBase):
                 heading=Unbounded((B, N, 1), device=self.device),
                 **group,
             ),
+            step_count=Unbounded((B, 1), dtype=torch.long, device=self.device),
             shape=(B,),
             device=self.device,
         )
@@ -111,7 +113,7 @@ class LandmarksEnv(EnvBase):
         )
 
     def _set_seed(self, seed: int | None) -> None:
-        self._rng.manual_seed(torch.seed() if seed is None else int(seed))
+        self._rng.manual_seed(int(torch.randint(0, 2**62, ())) if seed is None else int(seed))
 
     # ------------------------------------------------------------------------------------------ reset
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -194,4 +196,5 @@ class LandmarksEnv(EnvBase):
             {"observation": obs, "touches": touches, "position": positions, "heading": headings.unsqueeze(-1)},
             batch_size=[self.num_envs, self.n_agents],
         )
-        return TensorDict({keys.AGENTS: agents}, batch_size=[self.num_envs])
+        return TensorDict({keys.AGENTS: agents, keys.STEP_COUNT: self._steps.unsqueeze(-1).clone()},
+                          batch_size=[self.num_envs])

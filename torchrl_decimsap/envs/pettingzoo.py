@@ -34,6 +34,7 @@ from ..goals import GoalSpace
 from .geometry import observation_size, observe, other_agents_index, wrap_angle
 from .layouts import Layout, get_layout
 from .world import N_ACTIONS, NULL_ACTION, LandmarksWorld
+from ..seeding import make_generator
 
 _OPTIONS = ("goals", "positions", "headings")
 
@@ -70,8 +71,7 @@ class LandmarksParallelEnv(ParallelEnv):
         self._index = {a: n for n, a in enumerate(self.possible_agents)}
         self._boxes = self.world.boxes.float()
         self._others = other_agents_index(n_agents)
-        self._rng = torch.Generator()
-        self._rng.manual_seed(torch.seed() if seed is None else seed)
+        self._rng = make_generator(seed)
         size = observation_size(self.layout.n_landmarks, n_agents) + self.episodes.goal_size
         # distances lie in [0, sqrt(2)] (a little below 0 while two agents press into each other), bearings
         # in [-1, 1), goals in {0, 1}

@@ -22,6 +22,7 @@ from torchrl.modules import MultiAgentMLP, ProbabilisticActor
 from .. import keys
 from ..envs.geometry import other_agents_index
 from ..envs.world import N_ACTIONS
+from .recurrent import RecurrentNet
 
 CRITIC_INPUT = (keys.AGENTS, "critic_input")
 STATE_VALUE = (keys.AGENTS, "state_value")
@@ -37,12 +38,15 @@ def _mlp(n_in: int, n_out: int, n_agents: int, hidden: int, layers: int, activat
 
 
 def make_actor(obs_dim: int, n_agents: int, hidden: int = 64, layers: int = 2, activation: str = "tanh",
-               device="cpu") -> ProbabilisticActor:
-    """A categorical policy over the 9 actions from ``("agents", "observation")``."""
-    net = TensorDictModule(
-        _mlp(obs_dim, N_ACTIONS, n_agents, hidden, layers, activation, device),
-        in_keys=[keys.OBSERVATION], out_keys=[LOGITS],
-    )
+               device="cpu", model: str = "mlp") -> ProbabilisticActor:
+    """A categorical policy over the 9 actions from ``("agents", "observation")`` (``model``: mlp or gru)."""
+    if model == "gru":
+        net = RecurrentNet("actor", keys.OBSERVATION, LOGITS, n_agents, obs_dim, N_ACTIONS, hidden, device)
+    else:
+        net = TensorDictModule(
+            _mlp(obs_dim, N_ACTIONS, n_agents, hidden, layers, activation, device),
+            in_keys=[keys.OBSERVATION], out_keys=[LOGITS],
+        )
     return ProbabilisticActor(
         net, in_keys={"logits": LOGITS}, out_keys=[keys.ACTION], distribution_class=torch.distributions.Categorical,
         return_log_prob=True, log_prob_key=(keys.AGENTS, "action_log_prob"),
@@ -60,10 +64,12 @@ def critic_input_size(algorithm: str, obs_dim: int, n_agents: int, goal_dim: int
 
 
 def make_critic(algorithm: str, obs_dim: int, n_agents: int, goal_dim: int, hidden: int = 64, layers: int = 2,
-                activation: str = "tanh", device="cpu") -> TensorDictModule:
-    """A per-agent value network writing ``("agents", "state_value")``."""
+                activation: str = "tanh", device="cpu", model: str = "mlp") -> TensorDictModule:
+    """A per-agent value network writing ``("agents", "state_value")`` (``model``: mlp or gru)."""
     n_in = critic_input_size(algorithm, obs_dim, n_agents, goal_dim)
     in_key = keys.OBSERVATION if algorithm == "ippo" else CRITIC_INPUT
+    if model == "gru":
+        return RecurrentNet("critic", in_key, STATE_VALUE, n_agents, n_in, 1, hidden, device)
     return TensorDictModule(_mlp(n_in, 1, n_agents, hidden, layers, activation, device), in_keys=[in_key],
                             out_keys=[STATE_VALUE])
 
@@ -79,16 +85,27 @@ def critic_features(algorithm: str, obs: torch.Tensor, action: torch.Tensor, goa
     return torch.cat([obs, onehot, goal[..., others, :].flatten(-2)], -1)
 
 
+def critic_input_module(algorithm: str) -> TensorDictModule | None:
+    """The module writing ``("agents", "critic_input")`` from observations, actions and goals (CTDE only)."""
+    if algorithm == "ippo":
+        return None
+    return TensorDictModule(lambda obs, action, goal: critic_features(algorithm, obs, action, goal),
+                            in_keys=[keys.OBSERVATION, keys.ACTION, keys.GOAL], out_keys=[CRITIC_INPUT])
+
+
 def add_critic_inputs(algorithm: str, batch: TensorDictBase, actor: nn.Module) -> None:
     """Write ``("agents", "critic_input")`` at the root and under ``"next"`` of a collected batch (CTDE only).
 
     The next step's actions come from the policy evaluated on the next observations, so bootstrapping at batch
     ends and truncations sees an action too.
     """
-    if algorithm == "ippo":
+    features = critic_input_module(algorithm)
+    if features is None:
         return
     nxt = batch.get("next")
     with torch.no_grad():
-        next_action = actor(nxt.select(keys.OBSERVATION).clone()).get(keys.ACTION)
-    for td, action in ((batch, batch.get(keys.ACTION)), (nxt, next_action)):
-        td.set(CRITIC_INPUT, critic_features(algorithm, td.get(keys.OBSERVATION), action, td.get(keys.GOAL)))
+        policy_in = nxt.select(*[k for k in actor.in_keys if k in nxt.keys(True)]).clone()
+        nxt.set(keys.ACTION, actor(policy_in).get(keys.ACTION))
+    features(batch)
+    features(nxt)
+    del nxt[keys.ACTION]

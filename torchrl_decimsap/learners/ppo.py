@@ -75,6 +75,8 @@ class PPOLearner(nn.Module):
         """PPO epochs over ``batch`` (``[B, T]``); with a per-minibatch game schedule, ``coordinator.update_game``
         is called on every minibatch."""
         cfg = self.cfg
+        if STATE_VALUE in batch.keys(True):  # a recurrent critic also ran during collection: recompute
+            del batch[STATE_VALUE]
         with torch.no_grad():
             self.loss.value_estimator(batch, params=self.loss.critic_network_params.detach(),
                                       target_params=self.loss.target_critic_network_params)
@@ -103,7 +105,7 @@ class PPOLearner(nn.Module):
                 if coordinator is not None:
                     coordinator.update_game(mb)
                 for k in ("loss_objective", "loss_critic", "clip_fraction"):
-                    sums[k] = sums.get(k, 0.0) + float(out[k])
+                    sums[k] = sums.get(k, 0.0) + float(out[k].detach())
                 count += 1
         mean_kl = sum(kls) / max(len(kls), 1)
         if self.kl_coeff > 0:  # RLlib's adaptive KL coefficient

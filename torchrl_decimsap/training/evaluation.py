@@ -17,12 +17,13 @@ from __future__ import annotations
 import math
 
 import torch
-from torchrl.envs import ExplorationType, TransformedEnv, set_exploration_type
+from torchrl.envs import ExplorationType, InitTracker, TransformedEnv, set_exploration_type
 from torchrl.envs.utils import step_mdp
 
 from .. import keys
 from ..envs import LandmarksEnv
 from ..goals import GoalSpace
+from ..learners.recurrent import recurrent_primers
 from ..transforms import GoalConditioning
 
 
@@ -30,7 +31,7 @@ class CoordinatedEvaluator:
     """Runs ``episodes`` fresh episodes per goal of ``goal_space`` with a policy; :meth:`run` returns measures."""
 
     def __init__(self, layout, n_agents: int, goal_space: GoalSpace, episodes: int = 10, max_steps: int | None = None,
-                 observe_other_goals: bool = False, seed: int = 0, device="cpu"):
+                 observe_other_goals: bool = False, seed: int = 0, device="cpu", recurrent_hidden: int = 0):
         self.goal_space, self.episodes, self.n_agents = goal_space, episodes, n_agents
         G = goal_space.n_goals
         goals = torch.arange(G).repeat_interleave(episodes).unsqueeze(-1).expand(G * episodes, n_agents)
@@ -39,6 +40,9 @@ class CoordinatedEvaluator:
                             seed=seed)
         self.env = TransformedEnv(base, GoalConditioning(goal_space, goals=goals.clone(),
                                                          observe_other_goals=observe_other_goals))
+        if recurrent_hidden:  # a recurrent policy's state, zeroed at the start
+            self.env.append_transform(InitTracker())
+            self.env.append_transform(recurrent_primers(G * episodes, n_agents, recurrent_hidden, names=("actor",)))
         self.max_steps = base.max_steps
         self.seed = seed
 

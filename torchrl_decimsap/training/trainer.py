@@ -22,14 +22,23 @@ from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
+from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector
+from torchrl.envs import InitTracker
 from tqdm import tqdm
 
 from .. import keys
 from ..config import TrainConfig, validate
 from ..envs import LandmarksEnv
 from ..goals import GoalSpace
-from ..learners import PPOLearner, add_critic_inputs, make_actor, make_critic
+from ..learners import (
+    PPOLearner,
+    add_critic_inputs,
+    critic_input_module,
+    make_actor,
+    make_critic,
+    recurrent_primers,
+)
 from ..measures import training_measures
 from ..transforms import GoalCoordinator, goal_env
 from .checkpoint import load_checkpoint, save_checkpoint
@@ -48,6 +57,8 @@ class Components:
     learner: PPOLearner
     evaluator: CoordinatedEvaluator
     goal_space: GoalSpace
+    policy: torch.nn.Module
+    """What the collector runs: the actor (and, for recurrent models, the critic, to carry its state)."""
 
 
 def strategy_kwargs(cfg: TrainConfig) -> dict:
@@ -73,17 +84,23 @@ def build(cfg: TrainConfig) -> Components:
                                        sampler=cfg.sampler.name, sampler_kwargs=sampler_kwargs, seed=cfg.seed,
                                        **strategy_kwargs(cfg))
     env = goal_env(base, coordinator, seed=cfg.seed)
+    m, recurrent = cfg.model, cfg.model.name == "gru"
+    if recurrent:  # hidden states travel with the data, zeroed at every reset
+        env.append_transform(InitTracker())
+        env.append_transform(recurrent_primers(e.num_envs, e.n_agents, m.hidden))
     obs_dim = env.observation_spec[keys.OBSERVATION].shape[-1]
-    m = cfg.model
-    if m.name != "mlp":
-        raise ValueError(f"model {m.name!r} is not available yet; allowed: ['mlp']")
-    actor = make_actor(obs_dim, e.n_agents, m.hidden, m.layers, m.activation, cfg.device)
+    actor = make_actor(obs_dim, e.n_agents, m.hidden, m.layers, m.activation, cfg.device, m.name)
     critic = make_critic(cfg.algorithm.name, obs_dim, e.n_agents, base.n_landmarks, m.hidden, m.layers,
-                         m.activation, cfg.device)
+                         m.activation, cfg.device, m.name)
+    policy = actor
+    if recurrent:  # the critic runs during collection too, so that its hidden state is carried
+        features = critic_input_module(cfg.algorithm.name)
+        policy = TensorDictSequential(actor, *([features] if features else []), critic)
     learner = PPOLearner(cfg.algorithm, actor, critic)
     evaluator = CoordinatedEvaluator(e.layout, e.n_agents, goal_space, cfg.eval_episodes, e.max_steps,
-                                     coordinator.observe_other_goals, seed=cfg.seed + 10_000, device=cfg.device)
-    return Components(env, coordinator, actor, critic, learner, evaluator, goal_space)
+                                     coordinator.observe_other_goals, seed=cfg.seed + 10_000, device=cfg.device,
+                                     recurrent_hidden=m.hidden if recurrent else 0)
+    return Components(env, coordinator, actor, critic, learner, evaluator, goal_space, policy)
 
 
 def _comparable(cfg: TrainConfig) -> dict:
@@ -142,6 +159,8 @@ def train(cfg: TrainConfig) -> dict:
     c = build(cfg)
     run_dir = resolve_run_dir(cfg)
     if (run_dir / SUMMARY).exists():
+        if not cfg.resume:
+            raise FileExistsError(f"{run_dir} holds a complete run; pick another run_dir (or resume=true to read it)")
         summary = json.loads((run_dir / SUMMARY).read_text())
         return {"run_dir": str(run_dir), "final": summary["final"], "summary": f"already complete: {run_dir}"}
     if cfg.threads > 0:
@@ -164,7 +183,7 @@ def train(cfg: TrainConfig) -> dict:
         (run_dir / "metrics.jsonl").unlink()
     log = MetricsLog(run_dir, cfg)
     remaining = cfg.total_frames - frames
-    collector = Collector(c.env, c.actor, frames_per_batch=cfg.algorithm.frames_per_batch,
+    collector = Collector(c.env, c.policy, frames_per_batch=cfg.algorithm.frames_per_batch,
                           total_frames=max(remaining, cfg.algorithm.frames_per_batch),
                           auto_register_policy_transforms=False)
     bar = tqdm(total=cfg.total_frames, initial=frames, unit="fr", disable=not cfg.progress, dynamic_ncols=True)

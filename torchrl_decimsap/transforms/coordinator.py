@@ -29,6 +29,7 @@ from ..goals import GoalSpace
 from ..measures import finished_episodes
 from ..samplers import GoalSampler, make_sampler
 from .goal_conditioning import GoalConditioning
+from ..seeding import make_generator
 
 
 class GoalCoordinator(Transform):
@@ -54,8 +55,7 @@ class GoalCoordinator(Transform):
         self.strategy, self.sampler = strategy, sampler
         self.goal_space: GoalSpace = strategy.goal_space
         self.num_envs, self.n_agents = num_envs, strategy.n_agents
-        self._rng = torch.Generator()
-        self._rng.manual_seed(torch.seed() if seed is None else seed)
+        self._rng = make_generator(seed)
         shape = (num_envs, self.n_agents)
         self.register_buffer("goal_index", torch.zeros(shape, dtype=torch.long))
         self.register_buffer("message", torch.full(shape, -1, dtype=torch.long))

@@ -32,6 +32,7 @@ from torchrl.envs.transforms import Transform
 from .. import keys
 from ..goal_episodes import GoalEpisodes
 from ..goals import GoalSpace
+from ..seeding import make_generator
 
 
 class GoalConditioning(Transform):
@@ -64,8 +65,7 @@ class GoalConditioning(Transform):
         self._goal_space, self._beta, self._goal_set = goal_space, beta, goal_set
         self._fixed_goals = goals
         self.observe_other_goals = observe_other_goals
-        self._rng = torch.Generator()
-        self._rng.manual_seed(torch.seed() if seed is None else seed)
+        self._rng = make_generator(seed)
         self.episodes: GoalEpisodes | None = None
 
     # ------------------------------------------------------------------------------------------ set-up
