@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 TORCH ?= torch==2.13.0
 PIP_FLAGS ?= -q --disable-pip-version-check
 
-.PHONY: setup train test bench clean
+.PHONY: setup train demo test bench clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,7 +17,11 @@ $(VENV)/.installed: pyproject.toml
 
 setup: $(VENV)/.installed
 
+# the default experiment: 3 landmarks, gcg, beta 2 (conf/config.yaml); extra Hydra overrides via ARGS="..."
 train: setup
+	$(PY) -m torchrl_decimsap.train $(ARGS)
+
+demo: setup
 	$(PY) -m torchrl_decimsap.demo
 
 test: setup
@@ -25,6 +29,7 @@ test: setup
 
 bench: setup
 	$(PY) -m torchrl_decimsap.bench env
+	$(PY) -m torchrl_decimsap.bench train
 
 clean:
 	rm -rf $(VENV) outputs multirun *.egg-info

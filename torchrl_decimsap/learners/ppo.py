@@ -5,7 +5,8 @@
 - advantages: :class:`~torchrl.objectives.value.MultiAgentGAE` on each agent's own reward and own end
   (``("agents", "reward" | "done" | "terminated")``), so an agent's return stops when its goal is achieved;
 - an agent's steps after its own episode ended (its actions were nulled) are masked out of every loss term
-  through TorchRL's ``loss_mask_key``, as RLlib drops a finished agent's samples;
+  through TorchRL's ``loss_mask_key``, as RLlib drops a finished agent's samples, and out of the advantage
+  standardisation (per batch and per agent, as RLlib standardises per batch);
 - optional adaptive KL penalty (the authors' RLlib setting: coefficient 0.2, target 0.01; x1.5 when the batch KL
   exceeds twice the target, x0.5 when under half of it), on top of the clipped objective.
 """
@@ -23,7 +24,22 @@ from ..config import AlgorithmConfig
 from .models import LOGITS, STATE_VALUE
 
 VALID = (keys.AGENTS, "valid")
+ADVANTAGE = "advantage"
 LOG_PROB = (keys.AGENTS, "action_log_prob")
+
+
+def standardize(advantage: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Per agent (dim -2), zero mean and unit variance over the valid steps; invalid steps get 0.
+
+    TorchRL's own normalisation would count the masked steps too: after an agent's end its advantages are
+    about 0, and counting them shifts every real advantage upward, which drives the policy's entropy down.
+    """
+    valid = valid.expand_as(advantage).to(advantage.dtype)
+    dims = [d for d in range(advantage.ndim) if d != advantage.ndim - 2]
+    count = valid.sum(dims, keepdim=True).clamp(min=1)
+    mean = (advantage * valid).sum(dims, keepdim=True) / count
+    var = ((advantage - mean).pow(2) * valid).sum(dims, keepdim=True) / count
+    return (advantage - mean) / var.sqrt().clamp(min=1e-4) * valid
 
 
 class _KLPenalty:
@@ -59,7 +75,7 @@ class PPOLearner(nn.Module):
         self.loss = loss_cls(
             actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
             entropy_bonus=cfg.entropy_coeff > 0, critic_coeff=cfg.critic_coeff,
-            normalize_advantage=cfg.normalize_advantage, normalize_advantage_exclude_dims=(-2,),
+            normalize_advantage=False,  # done here, per batch, over the valid steps only (see learn)
             loss_critic_type="l2",
         )
         self.loss.set_keys(
@@ -80,7 +96,10 @@ class PPOLearner(nn.Module):
         with torch.no_grad():
             self.loss.value_estimator(batch, params=self.loss.critic_network_params.detach(),
                                       target_params=self.loss.target_critic_network_params)
-        batch.set(VALID, ~batch.get(keys.AGENT_DONE))  # the agent's own episode was still running
+        valid = ~batch.get(keys.AGENT_DONE)  # the agent's own episode was still running
+        batch.set(VALID, valid)
+        if cfg.normalize_advantage:
+            batch.set(ADVANTAGE, standardize(batch.get(ADVANTAGE), valid))
         flat = batch.reshape(-1)
         n = flat.batch_size[0]
         sums: dict[str, float] = {}

@@ -1,0 +1,85 @@
+"""Learners: per-agent networks, CTDE critic inputs, masked PPO on each agent's own episode, the GRU state."""
+
+import torch
+from tensordict import TensorDict
+
+from torchrl_decimsap import LandmarksEnv, goal_env
+from torchrl_decimsap.config import AlgorithmConfig
+from torchrl_decimsap.learners import PPOLearner, make_actor, make_critic
+from torchrl_decimsap.learners.models import critic_features
+from torchrl_decimsap.learners.ppo import VALID, standardize
+from torchrl_decimsap.learners.recurrent import MultiAgentGRUCell, RecurrentNet
+
+
+def test_standardize_ignores_the_steps_after_an_agent_ended():
+    g = torch.Generator().manual_seed(0)
+    adv = torch.randn(6, 8, 2, 1, generator=g) * 3 + 1
+    valid = torch.rand(6, 8, 2, 1, generator=g) > 0.3
+    out = standardize(adv, valid)
+    for n in range(2):
+        v = out[..., n, :][valid[..., n, :]]
+        assert abs(v.mean()) < 1e-5 and abs(v.std(unbiased=False) - 1) < 1e-4
+    assert (out[~valid] == 0).all()
+
+
+def test_networks_are_per_agent():
+    actor = make_actor(19, 2, hidden=16)
+    obs = torch.zeros(3, 2, 19)
+    obs[:, 1] = 1.0
+    td = actor(TensorDict({("agents", "observation"): obs}, batch_size=[3]))
+    assert td["agents", "logits"].shape == (3, 2, 9)
+    # the same input to both agents gives different outputs: no parameter sharing
+    same = actor(TensorDict({("agents", "observation"): torch.ones(1, 2, 19)}, batch_size=[1]))["agents", "logits"]
+    assert not torch.allclose(same[0, 0], same[0, 1])
+
+
+def test_ctde_critic_inputs():
+    obs, goal = torch.randn(4, 2, 19), torch.rand(4, 2, 3)
+    action = torch.randint(9, (4, 2))
+    full = critic_features("mappo", obs, action, goal)
+    assert full.shape == (4, 2, 2 * 19 + 9)
+    assert torch.equal(full[:, 0, :38], obs.flatten(-2)) and torch.equal(full[:, 1, :38], obs.flatten(-2))
+    other = action.clone()
+    other[:, 0] = (other[:, 0] + 1) % 9  # agent 0's own action is not in its critic input, but in agent 1's
+    changed = critic_features("mappo", obs, other, goal)
+    assert torch.equal(changed[:, 0], full[:, 0]) and not torch.equal(changed[:, 1], full[:, 1])
+    local = critic_features("mappo_local", obs, action, goal)
+    assert local.shape == (4, 2, 19 + 9 + 3)
+    assert torch.equal(local[:, 0, :19], obs[:, 0]) and torch.equal(local[:, 0, 28:], goal[:, 1])
+
+
+def test_ppo_ignores_finished_agents_steps():
+    env = goal_env(LandmarksEnv("landmarks3", num_envs=4, max_steps=20, seed=0), "independent", seed=0)
+    actor, critic = make_actor(19, 2, hidden=16), make_critic("ippo", 19, 2, 3, hidden=16)
+    learner = PPOLearner(AlgorithmConfig(epochs=1, minibatch_size=8, frames_per_batch=64), actor, critic)
+    torch.manual_seed(0)
+    with torch.no_grad():
+        batch = env.rollout(16, actor, break_when_any_done=False)
+        learner.loss.value_estimator(batch)
+    batch.set(VALID, torch.rand(4, 16, 2, 1, generator=torch.Generator().manual_seed(1)) > 0.5)
+    a = learner.loss(batch.clone())
+    poisoned = batch.clone()
+    invalid = ~poisoned.get(VALID)
+    poisoned.set("advantage", torch.where(invalid, torch.full_like(poisoned["advantage"], 1e3), poisoned["advantage"]))
+    poisoned.set("value_target", torch.where(invalid, torch.full_like(poisoned["value_target"], 1e3),
+                                             poisoned["value_target"]))
+    b = learner.loss(poisoned)
+    assert torch.allclose(a["loss_objective"], b["loss_objective"]) and torch.allclose(a["loss_critic"], b["loss_critic"])
+
+
+def test_gru_state_is_carried_and_reset():
+    net = RecurrentNet("actor", ("agents", "observation"), ("agents", "logits"), 2, 5, 9, 8)
+    x = torch.randn(3, 2, 5)
+    td = TensorDict({("agents", "observation"): x, "is_init": torch.tensor([[True], [False], [True]]),
+                     ("agents", "actor_hidden"): torch.ones(3, 2, 8)}, batch_size=[3])
+    out = net(td)
+    fresh = net.cell(x, torch.zeros(3, 2, 8))
+    assert torch.allclose(out["next", "agents", "actor_hidden"][0], fresh[0])  # reset at an episode start
+    assert not torch.allclose(out["next", "agents", "actor_hidden"][1], fresh[1])  # carried otherwise
+    cell = MultiAgentGRUCell(2, 5, 8)
+    gru = torch.nn.GRUCell(5, 8)
+    with torch.no_grad():  # agent 1 of the batched cell is a torch GRUCell
+        gru.weight_ih.copy_(cell.w_ih[1]); gru.weight_hh.copy_(cell.w_hh[1])
+        gru.bias_ih.copy_(cell.b_ih[1]); gru.bias_hh.copy_(cell.b_hh[1])
+    h = torch.randn(3, 2, 8)
+    assert torch.allclose(cell(x, h)[:, 1], gru(x[:, 1], h[:, 1]), atol=1e-6)
