@@ -61,11 +61,11 @@ class AlgorithmConfig:
     frames_per_batch: int = 16_384
     minibatch_size: int = 4096
     epochs: int = 4
-    lr: float = 3e-4
+    lr: float = 1e-3
     gamma: float = 0.99
     gae_lambda: float = 0.9
     clip_epsilon: float = 0.3
-    entropy_coeff: float = 0.0
+    entropy_coeff: float = 0.01
     kl_coeff: float = 0.0
     """Initial coefficient of the adaptive KL penalty (0: none); the authors used 0.2 with target 0.01."""
     kl_target: float = 0.01
@@ -101,7 +101,8 @@ class TrainConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     beta: float = 2.0
     seed: int = 0
-    total_frames: int = 12_000_000
+    total_frames: int = 18_000_000
+    """The authors' 3-landmark budget; about 15 minutes with the default settings on 2 cores."""
     eval_every: int = 25
     """Run the coordinated evaluation every this many iterations (and after the last)."""
     eval_episodes: int = 10
