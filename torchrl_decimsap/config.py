@@ -101,8 +101,8 @@ class TrainConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     beta: float = 2.0
     seed: int = 0
-    total_frames: int = 18_000_000
-    """The authors' 3-landmark budget; about 15 minutes with the default settings on 2 cores."""
+    total_frames: int = 15_000_000
+    """About 15 minutes with the default settings on 2 cores (the authors' 3-landmark budget was 18 M)."""
     eval_every: int = 25
     """Run the coordinated evaluation every this many iterations (and after the last)."""
     eval_episodes: int = 10

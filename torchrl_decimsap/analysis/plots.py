@@ -46,7 +46,7 @@ def plot_matrices(matrices: torch.Tensor, goal_names: list[str], path: str | Pat
         ax.set_xlabel("message")
         ax.set_title(f"agent {i}", fontsize=10)
     fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8)
-    fig.suptitle(title, fontsize=10)
+    fig.suptitle(title, fontsize=10, y=1.04)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return Path(path)
