@@ -30,3 +30,11 @@ IS_LEADER = (AGENTS, "is_leader")
 # optional inputs of reset: place agents at given poses (tests, figures)
 SPAWN_POSITION = (AGENTS, "spawn_position")
 SPAWN_HEADING = (AGENTS, "spawn_heading")
+
+
+def reset_env_ids(tensordict, num_envs: int):
+    """Indices of the worlds a reset applies to: those marked in ``tensordict["_reset"]``, or all of them."""
+    import torch
+
+    mask = None if tensordict is None else tensordict.get(RESET, None)
+    return torch.arange(num_envs) if mask is None else mask.reshape(-1).cpu().nonzero().squeeze(-1)

@@ -117,8 +117,7 @@ class LandmarksEnv(EnvBase):
 
     # ------------------------------------------------------------------------------------------ reset
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        mask = None if tensordict is None else tensordict.get(keys.RESET, None)
-        env_ids = torch.arange(self.num_envs) if mask is None else mask.reshape(-1).cpu().nonzero().squeeze(-1)
+        env_ids = keys.reset_env_ids(tensordict, self.num_envs)
         if env_ids.numel():
             positions, headings = self.world.sample_spawn(env_ids.numel(), self._rng)
             given = None if tensordict is None else tensordict.get(keys.SPAWN_POSITION, None)

@@ -96,8 +96,7 @@ class GoalCoordinator(Transform):
     # ----------------------------------------------------------------------------------- reset, step
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         self._check_shape(tensordict_reset.get(keys.AGENTS).batch_size)
-        mask = None if tensordict is None else tensordict.get(keys.RESET, None)
-        env_ids = torch.arange(self.num_envs) if mask is None else mask.reshape(-1).cpu().nonzero().squeeze(-1)
+        env_ids = keys.reset_env_ids(tensordict, self.num_envs)
         if env_ids.numel():
             count = env_ids.numel()
             if self.eval_goal is not None:

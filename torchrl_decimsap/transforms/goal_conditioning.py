@@ -133,8 +133,7 @@ class GoalConditioning(Transform):
         if self.episodes is None:
             self._setup(self.parent.observation_spec)
         ep = self.episodes
-        mask = None if tensordict is None else tensordict.get(keys.RESET, None)
-        env_ids = torch.arange(ep.num_envs) if mask is None else mask.reshape(-1).cpu().nonzero().squeeze(-1)
+        env_ids = keys.reset_env_ids(tensordict, ep.num_envs)
         if env_ids.numel():
             ep.start(env_ids, self._goals_for(env_ids, tensordict_reset))
         return self._write(tensordict_reset, truncated=None)
