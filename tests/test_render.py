@@ -103,10 +103,16 @@ def test_write_gif(tmp_path):
 
 def test_record_episode(tmp_path):
     env = LandmarksEnv("landmarks3", num_envs=2, max_steps=5, seed=0)
-    path = record_episode(env, path=tmp_path / "ep.gif", size=100)
+    path = record_episode(env, path=tmp_path / "ep.gif", size=100, fps=20)
     assert path == tmp_path / "ep.gif"
     with Image.open(path) as im:
-        assert im.n_frames == 6 and im.size == (100, 100)
+        # Pillow merges identical consecutive frames (an agent that did not move a pixel) into one longer
+        # frame, so count time, not frames: reset + 5 steps at 50 ms each
+        total = 0
+        for i in range(im.n_frames):
+            im.seek(i)
+            total += im.info["duration"]
+        assert total == 6 * 50 and im.size == (100, 100)
 
 
 def test_record_episode_with_policy_and_max_steps(tmp_path):
