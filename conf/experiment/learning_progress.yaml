@@ -1,0 +1,18 @@
+# @package _global_
+# Learning-progress goal sampling instead of uniform (paper appendix "learning progress"; eps 0.4, w 500).
+# Run: python -m torchrl_decimsap.train -m experiment=learning_progress
+defaults:
+  - override /env: landmarks6
+  - override /sampler: learning_progress
+  - override /hydra/launcher: local
+
+total_frames: 40000000
+threads: 1
+logger:
+  group: learning_progress
+
+hydra:
+  sweeper:
+    params:
+      coordinator: independent,centralized,gcg
+      seed: 0,1,2

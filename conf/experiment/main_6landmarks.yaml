@@ -1,0 +1,20 @@
+# @package _global_
+# Main comparison (paper section 5.2-5.3, fig. 3; SPEC 8): 6 landmarks, beta 2, independent, 50 %-aligned,
+# centralized and gcg, 3 seeds each. Run: python -m torchrl_decimsap.train -m experiment=main_6landmarks
+defaults:
+  - override /env: landmarks6
+  - override /hydra/launcher: local
+
+beta: 2.0
+total_frames: 40000000
+threads: 1  # two runs side by side on two cores
+coordinator:
+  target_alignment: 0.5  # used by the aligned runs
+logger:
+  group: main_6landmarks
+
+hydra:
+  sweeper:
+    params:
+      coordinator: independent,aligned,centralized,gcg
+      seed: 0,1,2

@@ -1,0 +1,62 @@
+"""Reproduction tools: statistics against hand-computed values, presets, a joblib multirun turned into a report."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from torchrl_decimsap.analysis.report import load_runs, write_report
+from torchrl_decimsap.analysis.statistics import interval_estimates, iqm
+from torchrl_decimsap.hydra_config import compose_config
+
+PRESETS = ["main_6landmarks", "main_3landmarks", "cooperative_only", "both_goals_ctde", "recurrent",
+           "learning_progress", "beta", "messages"]
+
+
+def test_iqm_and_intervals_by_hand():
+    scores = np.array([0.1, 0.2, 0.3, 0.4, 0.9])
+    assert iqm(scores) == pytest.approx(0.3)  # 25 % trimmed from each end: mean of 0.2, 0.3, 0.4
+    assert iqm(np.array([1.0, 2.0, 3.0, 4.0])) == pytest.approx(2.5)  # mean of 2, 3
+    est = interval_estimates({"a": scores, "b": np.array([0.5, 0.5, 0.5])}, reps=500)
+    a = est["a"]
+    assert a["runs"] == 5 and a["mean"] == pytest.approx(0.38) and a["std"] == pytest.approx(np.std(scores))
+    assert 0.1 <= a["iqm_low"] <= a["iqm"] <= a["iqm_high"] <= 0.9
+    assert est["b"]["iqm"] == est["b"]["iqm_low"] == est["b"]["iqm_high"] == 0.5
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_presets_compose(preset):
+    cfg = compose_config([f"experiment={preset}"])
+    assert cfg.threads == 1 and cfg.logger.group == preset
+
+
+def test_joblib_multirun_and_report(tmp_path):
+    tiny = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "algorithm.minibatch_size=16",
+            "algorithm.epochs=1", "total_frames=64", "eval_every=1", "eval_episodes=1", "model.hidden=8",
+            "logger=none", "progress=false"]
+    cmd = [sys.executable, "-m", "torchrl_decimsap.train", "-m", "experiment=main_3landmarks",
+           "coordinator=gcg,independent", "seed=0,1", f"hydra.sweep.dir={tmp_path}", *tiny]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "joblib" in (tmp_path / "multirun.yaml").read_text()
+    runs = load_runs(tmp_path)
+    assert sorted(r.method for r in runs) == ["coordinator=gcg"] * 2 + ["coordinator=independent"] * 2
+    report = write_report([tmp_path], tmp_path / "report.md", reps=100)
+    text = report.read_text()
+    assert "| coordinator=gcg | 2 |" in text and "| coordinator=independent | 2 |" in text
+    for fig in ("curves.png", "gcg_matrices_early.png", "gcg_matrices_middle.png", "gcg_matrices_end.png"):
+        assert (tmp_path / "report_figures" / fig).stat().st_size > 1000, fig
+
+
+def test_report_needs_complete_runs(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no complete run"):
+        load_runs(tmp_path)
+
+
+def test_slurm_launcher_config_composes():
+    cmd = [sys.executable, "-m", "torchrl_decimsap.train", "experiment=main_6landmarks", "hydra/launcher=slurm",
+           "--cfg", "hydra"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "SlurmLauncher" in done.stdout and "cpus_per_task: 2" in done.stdout
