@@ -6,11 +6,11 @@ import sys
 import numpy as np
 import pytest
 
-from torchrl_decimsap.analysis.report import load_runs, write_report
+from torchrl_decimsap.analysis.report import load_runs, parse_where, write_report
 from torchrl_decimsap.analysis.statistics import interval_estimates, iqm
 from torchrl_decimsap.hydra_config import compose_config
 
-PRESETS = ["main_6landmarks", "main_3landmarks", "cooperative_only", "both_goals_ctde", "recurrent",
+PRESETS = ["main_6landmarks", "main_3landmarks", "gcg_schedules", "cooperative_only", "both_goals_ctde", "recurrent",
            "learning_progress", "beta", "messages"]
 
 
@@ -45,8 +45,23 @@ def test_joblib_multirun_and_report(tmp_path):
     report = write_report([tmp_path], tmp_path / "report.md", reps=100)
     text = report.read_text()
     assert "| coordinator=gcg | 2 |" in text and "| coordinator=independent | 2 |" in text
-    for fig in ("curves.png", "gcg_matrices_early.png", "gcg_matrices_middle.png", "gcg_matrices_end.png"):
+    for fig in ("curves.png", "specialization.png", "coevolution_coordinator_gcg.png",
+                "coevolution_coordinator_independent.png", "gcg_matrices_early.png", "gcg_matrices_middle.png",
+                "gcg_matrices_end.png"):
         assert (tmp_path / "report_figures" / fig).stat().st_size > 1000, fig
+    # a filter keeps the matching runs only, and then nothing varies but the seed
+    only = write_report([tmp_path], tmp_path / "gcg.md", reps=100, where=["coordinator=gcg"])
+    assert "| gcg | 2 |" in only.read_text() and "independent" not in only.read_text()
+    with pytest.raises(FileNotFoundError, match="matching"):
+        load_runs(tmp_path, where=["beta=7"])
+
+
+def test_report_filter_errors():
+    with pytest.raises(ValueError, match="FIELD one of"):
+        parse_where(["temperature=1"])
+    with pytest.raises(ValueError, match="FIELD=VALUE"):
+        parse_where(["beta"])
+    assert parse_where(["beta=4", "schedule=minibatch"]) == {"beta": "4", "schedule": "minibatch"}
 
 
 def test_report_needs_complete_runs(tmp_path):

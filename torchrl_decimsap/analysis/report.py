@@ -1,18 +1,21 @@
 """Aggregate run directories per method and write a markdown report with the paper's figures.
 
-    python -m torchrl_decimsap.analysis.report multirun/2026-12-12/10-00-00 [--out report.md]
+    python -m torchrl_decimsap.analysis.report multirun/2026-12-12/10-00-00 [--out report.md] [--where beta=4]
 
 Runs are the complete run directories (with ``summary.json``) found under the given folders. A run's method is
 named by the config fields that differ between the runs found (seed aside), e.g. ``coordinator=gcg`` or
 ``beta=4.0``. The report holds a table of final numbers per method (evaluation normalised reward as IQM with a
 95 % stratified-bootstrap CI and mean +- std over seeds, training alignment, specialization, env steps and wall
-time), the evaluation and training curves per method, and the gcg matrices early / middle / end.
+time), the evaluation and training curves per method, specialization per method, the co-evolution of alignment
+and reward per cooperative goal (gcg and independent), and the gcg matrices early / middle / end. ``--where
+FIELD=VALUE`` keeps only the matching runs (e.g. one beta of a sweep over schedules and betas).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,6 +34,7 @@ FIELDS = {  # what may tell methods apart, and how to read it from a composed co
     "coordinator": ("coordinator", "strategy"), "algorithm": ("algorithm", "name"), "model": ("model", "name"),
     "sampler": ("sampler", "name"), "env": ("env", "layout"), "goal_set": ("env", "goal_set"),
     "beta": ("beta",), "messages": ("coordinator", "messages"),
+    "schedule": ("coordinator", "schedule"), "keep_unvisited": ("coordinator", "keep_unvisited"),
 }
 CURVES = (("eval/reward_normalized", "evaluation normalised reward"), ("train/alignment", "training alignment"),
           ("train/reward_normalized", "training normalised reward"), ("eval/episode_length", "evaluation episode length"))
@@ -51,18 +55,42 @@ def _get(config: dict, path: tuple):
     return config if not isinstance(config, dict) else None
 
 
-def load_runs(*roots: str | Path) -> list[Run]:
-    """Every complete run under ``roots``, each named by the fields that vary between them."""
+def parse_where(where: list[str] | None) -> dict[str, str]:
+    """``["beta=4.0", "coordinator=gcg"]`` -> ``{"beta": "4.0", "coordinator": "gcg"}``, checked against FIELDS."""
+    out = {}
+    for item in where or []:
+        field, sep, value = item.partition("=")
+        if not sep or field not in FIELDS:
+            raise ValueError(f"--where {item!r}: expected FIELD=VALUE with FIELD one of {sorted(FIELDS)}")
+        out[field] = value
+    return out
+
+
+def _matches(config: dict, where: dict[str, str]) -> bool:
+    def same(a, b: str) -> bool:
+        try:
+            return float(a) == float(b)
+        except (TypeError, ValueError):
+            return str(a).lower() == b.lower()
+    return all(same(_get(config, FIELDS[f]), v) for f, v in where.items())
+
+
+def load_runs(*roots: str | Path, where: list[str] | None = None) -> list[Run]:
+    """Every complete run under ``roots`` (those whose config matches every ``FIELD=VALUE`` of ``where``), each
+    named by the fields that vary between them."""
     import yaml
 
+    conditions = parse_where(where)
     runs = []
     for root in roots:
         for summary in sorted(Path(root).glob("**/summary.json")):
             path = summary.parent
-            runs.append(Run(path, yaml.safe_load((path / "config.yaml").read_text()), read_metrics(path),
-                            json.loads(summary.read_text())))
+            config = yaml.safe_load((path / "config.yaml").read_text())
+            if _matches(config, conditions):
+                runs.append(Run(path, config, read_metrics(path), json.loads(summary.read_text())))
     if not runs:
-        raise FileNotFoundError(f"no complete run (a folder with summary.json) under {[str(r) for r in roots]}")
+        raise FileNotFoundError(f"no complete run (a folder with summary.json) under {[str(r) for r in roots]}"
+                                + (f" matching {where}" if where else ""))
     varying = [f for f, p in FIELDS.items() if len({str(_get(r.config, p)) for r in runs}) > 1]
     for r in runs:
         r.method = ", ".join(f"{f}={_get(r.config, FIELDS[f])}" for f in varying) or str(
@@ -117,9 +145,69 @@ def plot_method_curves(groups: dict[str, list[Run]], path: Path) -> Path:
     return path
 
 
-def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: int = 2000) -> Path:
-    """The markdown report (and its figures beside it); returns its path."""
-    runs = load_runs(*roots)
+def _smooth(values: np.ndarray, window: int = 10) -> np.ndarray:
+    """Trailing mean over ``window`` rows, ignoring NaN (a goal nobody held in a batch)."""
+    out = np.full(len(values), np.nan)
+    for i in range(len(values)):
+        chunk = values[max(0, i - window + 1): i + 1]
+        if np.isfinite(chunk).any():
+            out[i] = np.nanmean(chunk)
+    return out
+
+
+def plot_coevolution(runs: list[Run], names: list[str], path: Path, title: str = "") -> Path | None:
+    """Per cooperative goal (paper fig. 5): training alignment and mean agent reward on that goal over env steps,
+    averaged over ``runs`` (trailing mean over 10 iterations)."""
+    goals = [n for n in names if f"train/goal/{n}/alignment" in runs[0].rows[-1]]
+    if not goals:
+        return None
+    cols = min(5, len(goals))
+    rows_ = -(-len(goals) // cols)
+    fig, axes = plt.subplots(rows_, cols, figsize=(3.0 * cols, 2.4 * rows_), squeeze=False, sharex=True, sharey=True)
+    n = min(len(r.rows) for r in runs)
+    frames = np.array([row["frames"] for row in runs[0].rows[:n]])
+    for ax, goal in zip(axes.flat, goals):
+        for key, label in (("alignment", "alignment"), ("reward", "reward")):
+            values = np.array([[row.get(f"train/goal/{goal}/{key}", np.nan) for row in r.rows[:n]] for r in runs],
+                              dtype=float)
+            with warnings.catch_warnings():  # iterations where no seed's batch held the goal stay NaN
+                warnings.simplefilter("ignore", RuntimeWarning)
+                ax.plot(frames, _smooth(np.nanmean(values, 0)), label=label)
+        ax.set_title(f"goal {goal}", fontsize=9)
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    for ax in axes.flat[len(goals):]:
+        ax.axis("off")
+    axes[0, 0].legend(fontsize=7)
+    fig.supxlabel("env steps", fontsize=9)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_specialization(groups: dict[str, list[Run]], path: Path) -> Path:
+    """Final evaluation specialization per method (mean +- std over seeds; SPEC 6)."""
+    methods = list(groups)
+    stats = [_nan_stats([final(r, "eval/specialization") for r in groups[m]]) for m in methods]
+    fig, ax = plt.subplots(figsize=(1.2 * len(methods) + 2, 3.2))
+    ax.bar(range(len(methods)), [s[0] for s in stats], yerr=[s[1] for s in stats], capsize=4)
+    ax.set_xticks(range(len(methods)), methods, rotation=30, ha="right", fontsize=8)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("specialization")
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: int = 2000,
+                 where: list[str] | None = None) -> Path:
+    """The markdown report (and its figures beside it); returns its path. ``where`` keeps only the runs whose
+    config matches each ``FIELD=VALUE`` (FIELD one of :data:`FIELDS`)."""
+    runs = load_runs(*roots, where=where)
     groups = by_method(runs)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -127,7 +215,8 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
     figures.mkdir(exist_ok=True)
     stats = interval_estimates({m: np.array([final(r, "eval/reward_normalized") for r in rs]) for m, rs in groups.items()},
                                reps=reps)
-    lines = [f"# Report: {len(runs)} runs, {len(groups)} methods", "", f"Runs under: {', '.join(map(str, roots))}", "",
+    lines = [f"# Report: {len(runs)} runs, {len(groups)} methods", "", f"Runs under: {', '.join(map(str, roots))}"
+             + (f" (where {', '.join(where)})" if where else ""), "",
              "| method | seeds | eval normalised reward: IQM [95 % CI] | mean +- std | training alignment (last 20 it.) | "
              "specialization | env steps | wall time (s) |", "|---|---|---|---|---|---|---|---|"]
     for m, rs in groups.items():
@@ -139,11 +228,21 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
             f"{s['std']:.3f} | {align[0]:.3f} +- {align[1]:.3f} | {spec[0]:.3f} | "
             f"{np.mean([r.summary['frames'] for r in rs]):,.0f} | {np.mean([r.summary['wall_time_s'] for r in rs]):,.0f} |")
     curves = plot_method_curves(groups, figures / "curves.png")
-    lines += ["", f"![curves]({figures.name}/{curves.name})", ""]
+    spec = plot_specialization(groups, figures / "specialization.png")
+    lines += ["", f"![curves]({figures.name}/{curves.name})", "", f"![specialization]({figures.name}/{spec.name})", ""]
+    names = _goal_names(runs[0])
+    for m, rs in groups.items():
+        if _get(rs[0].config, FIELDS["coordinator"]) not in ("gcg", "independent"):
+            continue  # centralized is aligned by construction; aligned(p) by its coin
+        slug = "".join(c if c.isalnum() else "_" for c in m).strip("_")
+        f = plot_coevolution(rs, names, figures / f"coevolution_{slug}.png",
+                             f"{m}: per cooperative goal, training alignment and reward (mean over {len(rs)} seeds)")
+        if f is not None:
+            lines.append(f"![co-evolution {m}]({figures.name}/{f.name})")
+    lines.append("")
     gcg = [r for r in runs if _get(r.config, FIELDS["coordinator"]) == "gcg" and (r.path / "gcg_matrices.pt").exists()]
     if gcg:
         record = torch.load(gcg[0].path / "gcg_matrices.pt", weights_only=False)
-        names = _goal_names(gcg[0])
         k = len(record["matrices"])
         for label, i in (("early", 0), ("middle", k // 2), ("end", k - 1)):
             f = plot_matrices(record["matrices"][i], names, figures / f"gcg_matrices_{label}.png",
@@ -167,8 +266,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("roots", nargs="+", help="folders holding run directories (a multirun folder, outputs/...)")
     parser.add_argument("--out", default=None, help="the report's path (default: <first root>/report.md)")
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
+    parser.add_argument("--where", nargs="*", default=None, metavar="FIELD=VALUE",
+                        help=f"keep only the runs whose config matches, FIELD one of {sorted(FIELDS)}")
     args = parser.parse_args(argv)
-    out = write_report(args.roots, args.out or Path(args.roots[0]) / "report.md", args.reps)
+    try:
+        parse_where(args.where)  # a bad filter fails before any file is read
+    except ValueError as e:
+        parser.error(str(e))
+    out = write_report(args.roots, args.out or Path(args.roots[0]) / "report.md", args.reps, args.where)
     print(f"report: {out}")
 
 
