@@ -1,12 +1,14 @@
 """Reproduction tools: statistics against hand-computed values, presets, a joblib multirun turned into a report."""
 
+import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from torchrl_decimsap.analysis.report import load_runs, parse_where, write_report
+from torchrl_decimsap.analysis.report import Run, at_fraction, load_runs, parse_where, write_report
 from torchrl_decimsap.analysis.statistics import interval_estimates, iqm
 from torchrl_decimsap.hydra_config import compose_config
 
@@ -45,6 +47,7 @@ def test_joblib_multirun_and_report(tmp_path):
     report = write_report([tmp_path], tmp_path / "report.md", reps=100)
     text = report.read_text()
     assert "| coordinator=gcg | 2 |" in text and "| coordinator=independent | 2 |" in text
+    assert "| method | alignment 25 % |" in text
     for fig in ("curves.png", "specialization.png", "coevolution_coordinator_gcg.png",
                 "coevolution_coordinator_independent.png", "gcg_matrices_early.png", "gcg_matrices_middle.png",
                 "gcg_matrices_end.png"):
@@ -54,6 +57,14 @@ def test_joblib_multirun_and_report(tmp_path):
     assert "| gcg | 2 |" in only.read_text() and "independent" not in only.read_text()
     with pytest.raises(FileNotFoundError, match="matching"):
         load_runs(tmp_path, where=["beta=7"])
+
+
+def test_values_over_time_by_hand():
+    rows = [{"frames": f, "train/alignment": a} for f, a in ((10, 0.0), (20, 0.2), (30, float("nan")), (40, 0.6))]
+    run = Run(Path("."), {}, rows, {})
+    assert at_fraction(run, "train/alignment", 0.5, n=10) == pytest.approx(0.1)  # rows up to 20 env steps
+    assert at_fraction(run, "train/alignment", 1.0, n=2) == pytest.approx(0.4)  # NaN skipped: 0.2 and 0.6
+    assert math.isnan(at_fraction(run, "train/alignment", 0.1))
 
 
 def test_report_filter_errors():

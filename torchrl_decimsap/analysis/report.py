@@ -121,6 +121,28 @@ def _mean_last(run: Run, key: str, n: int = 20) -> float:
     return float(np.mean(values[-n:])) if values else float("nan")
 
 
+def at_fraction(run: Run, key: str, fraction: float, n: int = 10) -> float:
+    """Mean of ``key`` over the last ``n`` rows logged up to ``fraction`` of the run's env steps (NaN if none)."""
+    limit = fraction * run.rows[-1]["frames"]
+    values = [r[key] for r in run.rows if r["frames"] <= limit + 1 and r.get(key) is not None and r[key] == r[key]]
+    return float(np.mean(values[-n:])) if values else float("nan")
+
+
+OVER_TIME = (0.25, 0.5, 0.75, 1.0)
+
+
+def over_time_table(groups: dict[str, list[Run]]) -> list[str]:
+    """Markdown rows: per method, mean over seeds of training alignment and evaluation normalised reward at a
+    quarter, half, three quarters and the end of the budget."""
+    lines = ["| method | " + " | ".join(f"alignment {int(f * 100)} %" for f in OVER_TIME) + " | "
+             + " | ".join(f"eval {int(f * 100)} %" for f in OVER_TIME) + " |", "|---|" + "---|" * (2 * len(OVER_TIME))]
+    for m, rs in groups.items():
+        cells = [_nan_stats([at_fraction(r, key, f, 10 if key.startswith("train") else 1) for r in rs])[0]
+                 for key in ("train/alignment", "eval/reward_normalized") for f in OVER_TIME]
+        lines.append(f"| {m} | " + " | ".join(f"{c:.2f}" for c in cells) + " |")
+    return lines
+
+
 def plot_method_curves(groups: dict[str, list[Run]], path: Path) -> Path:
     fig, axes = plt.subplots(1, len(CURVES), figsize=(4.2 * len(CURVES), 3.3))
     for ax, (key, label) in zip(axes, CURVES):
@@ -227,6 +249,8 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
             f"| {m} | {s['runs']} | {s['iqm']:.3f} [{s['iqm_low']:.3f}, {s['iqm_high']:.3f}] | {s['mean']:.3f} +- "
             f"{s['std']:.3f} | {align[0]:.3f} +- {align[1]:.3f} | {spec[0]:.3f} | "
             f"{np.mean([r.summary['frames'] for r in rs]):,.0f} | {np.mean([r.summary['wall_time_s'] for r in rs]):,.0f} |")
+    lines += ["", "Over time (mean over seeds; alignment averaged over the last 10 iterations before each point, "
+              "evaluation the last one):", "", *over_time_table(groups)]
     curves = plot_method_curves(groups, figures / "curves.png")
     spec = plot_specialization(groups, figures / "specialization.png")
     lines += ["", f"![curves]({figures.name}/{curves.name})", "", f"![specialization]({figures.name}/{spec.name})", ""]
