@@ -45,7 +45,7 @@ class CoordinatorConfig:
     temperature: float = 1 / 30
     alpha: float = 0.1
     keep_unvisited: bool = False
-    schedule: str = "batch"
+    schedule: str = "minibatch"  # the schedule that reproduces the paper (docs/RESULTS.md)
 
 
 @dataclass

@@ -8,4 +8,4 @@ messages: 30
 temperature: 0.03333333333333333  # 1/30
 alpha: 0.1
 keep_unvisited: false
-schedule: batch
+schedule: minibatch  # the authors' per-PPO-minibatch update: it reproduces the paper (docs/RESULTS.md)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +56,11 @@ def _get(config: dict, path: tuple):
     return config if not isinstance(config, dict) else None
 
 
+def _natural(path: Path) -> list:
+    """Sort key that puts ``2_gcg_s2`` before ``10_gcg_s1`` (Hydra's job numbers)."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", str(path))]
+
+
 def parse_where(where: list[str] | None) -> dict[str, str]:
     """``["beta=4.0", "coordinator=gcg"]`` -> ``{"beta": "4.0", "coordinator": "gcg"}``, checked against FIELDS."""
     out = {}
@@ -83,7 +89,7 @@ def load_runs(*roots: str | Path, where: list[str] | None = None) -> list[Run]:
     conditions = parse_where(where)
     runs = []
     for root in roots:
-        for summary in sorted(Path(root).glob("**/summary.json")):
+        for summary in sorted(Path(root).glob("**/summary.json"), key=_natural):
             path = summary.parent
             config = yaml.safe_load((path / "config.yaml").read_text())
             if _matches(config, conditions):
