@@ -175,12 +175,9 @@ def plot_method_curves(groups: dict[str, list[Run]], path: Path) -> Path:
 
 def _smooth(values: np.ndarray, window: int = 10) -> np.ndarray:
     """Trailing mean over ``window`` rows, ignoring NaN (a goal nobody held in a batch)."""
-    out = np.full(len(values), np.nan)
-    for i in range(len(values)):
-        chunk = values[max(0, i - window + 1): i + 1]
-        if np.isfinite(chunk).any():
-            out[i] = np.nanmean(chunk)
-    return out
+    import pandas as pd
+
+    return pd.Series(values).rolling(window, min_periods=1).mean().to_numpy()
 
 
 def plot_coevolution(runs: list[Run], names: list[str], path: Path, title: str = "") -> Path | None:
