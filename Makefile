@@ -17,7 +17,7 @@ $(VENV)/.installed: pyproject.toml
 
 setup: $(VENV)/.installed
 
-# the default experiment: 3 landmarks, gcg, beta 2 (conf/config.yaml); extra Hydra overrides via ARGS="..."
+# the default experiment: 3 landmarks, gcg, beta 2 (torchrl_decimsap/conf/config.yaml); extra Hydra overrides via ARGS="..."
 train: setup
 	$(PY) -m torchrl_decimsap.train $(ARGS)
 

@@ -63,7 +63,14 @@ def test_paper_presets(name):
 
 
 def test_group_values():
-    assert compose_config(["coordinator=aligned"]).coordinator.target_alignment == 0.5
+    from torchrl_decimsap.training import build
+
+    aligned = compose_config(["coordinator=aligned", "env.num_envs=2", "algorithm.frames_per_batch=32",
+                              "algorithm.minibatch_size=16"])
+    assert build(aligned).coordinator.strategy.p == pytest.approx(0.53846, abs=2e-5)  # 50 %-aligned by default
+    with_p = compose_config(["coordinator=aligned", "coordinator.p=0.5", "env.num_envs=2",
+                             "algorithm.frames_per_batch=32", "algorithm.minibatch_size=16"])
+    assert build(with_p).coordinator.strategy.p == 0.5  # the README's own usage
     gru = compose_config(["model=gru"]).model
     assert (gru.hidden, gru.layers, gru.activation) == (64, 1, "tanh")
     lp = compose_config(["sampler=learning_progress"]).sampler
@@ -166,8 +173,7 @@ def test_cli_rejects_misspelt_key():
 
 STUB_TRAINER = """
 import sys, types
-for name in ("torchrl_decimsap.training", "torchrl_decimsap.training.trainer"):
-    sys.modules[name] = types.ModuleType(name)
+sys.modules["torchrl_decimsap.training.trainer"] = types.ModuleType("torchrl_decimsap.training.trainer")
 def train(cfg):
     print("TRAIN", type(cfg).__name__, cfg.coordinator.strategy, cfg.beta, cfg.run_dir)
     return {"run_dir": cfg.run_dir, "final": {}, "summary": "SUMMARY"}

@@ -90,10 +90,10 @@ def test_resume_finds_the_unfinished_run(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     cfg = compose_config(TINY + ["coordinator=independent", "run_dir=outputs/x/run"])
     (tmp_path / "outputs/x/run").mkdir(parents=True)
-    from torchrl_decimsap.training.trainer import find_unfinished_run
+    from torchrl_decimsap.training.run_dir import find_unfinished_run
 
     assert find_unfinished_run(cfg) is None
-    with pytest.raises(FileNotFoundError, match="no unfinished run with this config"):
+    with pytest.raises(ValueError, match="no unfinished run with this config"):
         train(compose_config(TINY + ["coordinator=independent", "resume=true"]))
 
 
@@ -105,11 +105,18 @@ def test_resume_finds_the_unfinished_run(tmp_path, monkeypatch):
 ])
 def test_bad_configs_fail_before_writing_anything(tmp_path, override, match):
     overrides = [override] + (["coordinator=aligned"] if "target_alignment" in override else [])
-    cfg = tiny(tmp_path / "run", *overrides)
     if match is None:  # a good config, for contrast
-        train(cfg)
+        train(tiny(tmp_path / "run", *overrides))
         assert (tmp_path / "run" / "summary.json").exists()
         return
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises(ValueError, match=match):  # refused when composed ...
+        tiny(tmp_path / "run", *overrides)
+    cfg = tiny(tmp_path / "run")
+    key, value = override.split("=")
+    section, name = key.split(".")
+    setattr(getattr(cfg, section), name, type(getattr(getattr(cfg, section), name) or 0.0)(value))
+    if "target_alignment" in override:
+        cfg.coordinator.strategy = "aligned"
+    with pytest.raises(ValueError, match=match):  # ... and by train() when built in Python
         train(cfg)
     assert not (tmp_path / "run").exists()

@@ -1,12 +1,17 @@
 """Typed configuration of a training run, one dataclass per seam (DESIGN.md "Hydra composes it").
 
 The Hydra app (:mod:`torchrl_decimsap.train`) registers these as structured configs, so a misspelt key fails at
-composition; :func:`validate` checks the values (choices, ranges) before any work is done. Everything is
+composition; :func:`validate` checks the values before any work is done or any file is written. Everything is
 usable without Hydra::
 
     from torchrl_decimsap.config import TrainConfig
     cfg = TrainConfig(beta=4.0)
     cfg.coordinator.strategy = "gcg"
+
+Validation is one generic mechanism (:mod:`torchrl_decimsap.validation`): every field declares what it allows
+with :func:`~torchrl_decimsap.validation.setting` (a range, a set of choices, whether ``None`` is allowed), and a
+section with rules across its fields has a ``check(prefix)`` method. A strategy config of its own plugs in the
+same way.
 """
 
 from __future__ import annotations
@@ -18,75 +23,104 @@ from .coordination.game import SCHEDULES
 from .envs.layouts import LAYOUTS
 from .goals import GOAL_SETS
 from .samplers import SAMPLERS
+from .validation import ConfigError, check_fields, setting
 
 ALGORITHMS = ("ippo", "mappo", "mappo_local")
 """ippo: critic on the agent's own observation; mappo: CTDE critic on all observations (with goals) and the
 other agents' actions; mappo_local: critic on the agent's own observation and action plus all goals."""
 MODELS = ("mlp", "gru")
 LOGGERS = ("wandb", "csv", "none")
+LOGGER_MODES = ("offline", "online", "disabled")
 ACTIVATIONS = ("tanh", "relu", "elu")
+SEED_LIMIT = 2**63 - 1
+"""Largest root seed (a signed 64-bit integer, as torch's generators and JSON readers take it)."""
 
 
 @dataclass
 class EnvConfig:
-    layout: str = "landmarks3"
-    n_agents: int = 2
-    max_steps: int | None = None
-    num_envs: int = 128
-    goal_set: str = "all"
+    layout: str = setting("landmarks3", choices=lambda: LAYOUTS)
+    n_agents: int = setting(2, ge=1)
+    max_steps: int | None = setting(None, ge=1, optional="the layout's time limit")
+    num_envs: int = setting(128, ge=1)
+    goal_set: str = setting("all", choices=GOAL_SETS)
 
 
 @dataclass
 class CoordinatorConfig:
-    strategy: str = "gcg"
-    p: float | None = None
-    target_alignment: float | None = None
-    messages: int = 30
-    temperature: float = 1 / 30
-    alpha: float = 0.1
+    strategy: str = setting("gcg", choices=lambda: STRATEGIES)
+    p: float | None = setting(None, ge=0.0, le=1.0, optional="aligned: use target_alignment")
+    target_alignment: float | None = setting(None, gt=0.0, le=1.0,
+                                             optional="aligned: 0.5, or p when p is given")
+    messages: int = setting(30, ge=1)
+    temperature: float = setting(1 / 30, gt=0.0)
+    alpha: float = setting(0.1, gt=0.0, le=1.0)
     keep_unvisited: bool = False
-    schedule: str = "minibatch"  # the schedule that reproduces the paper (docs/RESULTS.md)
+    schedule: str = setting("minibatch", choices=SCHEDULES)  # reproduces the paper (docs/RESULTS.md)
+
+    def strategy_kwargs(self) -> dict:
+        """The keyword arguments of this strategy's constructor (the others' fields are not passed)."""
+        if self.strategy == "aligned":
+            return {"p": self.p, "target_alignment": self.target_alignment}
+        if self.strategy == "gcg":
+            return {"messages": self.messages, "temperature": self.temperature, "alpha": self.alpha,
+                    "keep_unvisited": self.keep_unvisited, "schedule": self.schedule}
+        return {}
+
+    def check(self, prefix: str) -> None:
+        if self.p is not None and self.target_alignment is not None:
+            raise ConfigError(f"{prefix}p={self.p} and {prefix}target_alignment={self.target_alignment} are both "
+                              f"set; aligned takes one of them (or neither: target_alignment 0.5)")
 
 
 @dataclass
 class SamplerConfig:
-    name: str = "uniform"
-    eps: float = 0.4
-    window: int = 500
+    name: str = setting("uniform", choices=lambda: SAMPLERS)
+    eps: float = setting(0.4, ge=0.0, le=1.0)
+    window: int = setting(500, ge=1)
+
+    def kwargs(self) -> dict:
+        """The keyword arguments of this sampler's constructor."""
+        return {} if self.name == "uniform" else {"eps": self.eps, "window": self.window}
 
 
 @dataclass
 class AlgorithmConfig:
-    name: str = "ippo"
-    frames_per_batch: int = 16_384
-    minibatch_size: int = 4096
-    epochs: int = 4
-    lr: float = 1e-3
-    gamma: float = 0.99
-    gae_lambda: float = 0.9
-    clip_epsilon: float = 0.3
-    entropy_coeff: float = 0.01
-    kl_coeff: float = 0.0
+    name: str = setting("ippo", choices=ALGORITHMS)
+    frames_per_batch: int = setting(16_384, ge=1)
+    minibatch_size: int = setting(4096, ge=1)
+    epochs: int = setting(4, ge=1)
+    lr: float = setting(1e-3, gt=0.0, le=1.0)
+    gamma: float = setting(0.99, gt=0.0, le=1.0)
+    gae_lambda: float = setting(0.9, ge=0.0, le=1.0)
+    clip_epsilon: float = setting(0.3, gt=0.0)
+    entropy_coeff: float = setting(0.01, ge=0.0)
+    kl_coeff: float = setting(0.0, ge=0.0)
     """Initial coefficient of the adaptive KL penalty (0: none); the authors used 0.2 with target 0.01."""
-    kl_target: float = 0.01
-    critic_coeff: float = 1.0
-    max_grad_norm: float | None = 1.0
+    kl_target: float = setting(0.01, gt=0.0)
+    critic_coeff: float = setting(1.0, gt=0.0)
+    """Weight of the critic's loss; > 0, since the critic learns only through it (GAE needs a learning critic)."""
+    max_grad_norm: float | None = setting(1.0, gt=0.0, optional="no clipping")
     normalize_advantage: bool = True
+
+    def check(self, prefix: str) -> None:
+        if self.minibatch_size > self.frames_per_batch:
+            raise ConfigError(f"{prefix}minibatch_size={self.minibatch_size} is larger than {prefix}frames_per_batch="
+                              f"{self.frames_per_batch}; allowed: 1 <= minibatch_size <= frames_per_batch")
 
 
 @dataclass
 class ModelConfig:
-    name: str = "mlp"
-    hidden: int = 64
-    layers: int = 2
-    activation: str = "tanh"
+    name: str = setting("mlp", choices=MODELS)
+    hidden: int = setting(64, ge=1)
+    layers: int = setting(2, ge=1)
+    activation: str = setting("tanh", choices=ACTIVATIONS)
 
 
 @dataclass
 class LoggerConfig:
-    name: str = "csv"
+    name: str = setting("csv", choices=LOGGERS)
     project: str = "torchrl_decimsap"
-    mode: str = "offline"
+    mode: str = setting("offline", choices=LOGGER_MODES)
     """wandb mode: offline (default, works without network; ``wandb sync`` later), online or disabled."""
     group: str | None = None
 
@@ -99,70 +133,58 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
-    beta: float = 2.0
-    seed: int = 0
-    total_frames: int = 15_000_000
+    beta: float = setting(2.0, gt=0.0)
+    seed: int = setting(0, ge=0, le=SEED_LIMIT)
+    total_frames: int = setting(15_000_000, ge=1)
     """About 15 minutes with the default settings on 2 cores (the authors' 3-landmark budget was 18 M)."""
-    eval_every: int = 25
+    eval_every: int = setting(25, ge=1)
     """Run the coordinated evaluation every this many iterations (and after the last)."""
-    eval_episodes: int = 10
+    eval_episodes: int = setting(10, ge=1)
     """Evaluation episodes per goal."""
     eval_deterministic: bool = False
-    checkpoint_every: int = 10
-    device: str = "cpu"
-    threads: int = 0
+    checkpoint_every: int = setting(10, ge=1)
+    device: str = setting("cpu", pattern=r"cpu|cuda(:\d+)?|mps")
+    threads: int = setting(0, ge=0)
     """torch threads (0: leave torch's default)."""
     run_dir: str | None = None
     """Where outputs go; under Hydra, its run directory."""
     resume: bool = False
+    """Continue the unfinished run with this config (run_dir, or the newest under outputs/)."""
+    overwrite: bool = False
+    """Start again in a run_dir that holds a run (its files are deleted); without it such a run_dir is refused."""
     progress: bool = True
 
+    def check(self, prefix: str) -> None:
+        if self.resume and self.overwrite:
+            raise ConfigError("resume=true and overwrite=true contradict each other; pick one")
+        a = self.algorithm
+        if a.frames_per_batch % self.env.num_envs:
+            raise ConfigError(f"algorithm.frames_per_batch={a.frames_per_batch} must be a multiple of env.num_envs="
+                              f"{self.env.num_envs} (each batch is the same number of steps of every world)")
+        _check_pieces(self)
 
-def _choice(value, allowed, what: str) -> None:
-    if value not in allowed:
-        raise ValueError(f"unknown {what} {value!r}; allowed: {sorted(allowed)}")
 
-
-def _positive(value, what: str, strict: bool = True) -> None:
-    if value is None or (value <= 0 if strict else value < 0):
-        raise ValueError(f"{what} must be {'> 0' if strict else '>= 0'}, got {value}")
+def _check_pieces(cfg: TrainConfig) -> None:
+    """Build the pure pieces (goal space, strategy, sampler; no env) so that their own checks run now."""
+    from .coordination import make_strategy
+    from .envs.layouts import get_layout
+    from .goals import GoalSpace
+    from .samplers import make_sampler
+    try:
+        goal_space = GoalSpace(len(get_layout(cfg.env.layout).landmarks), beta=cfg.beta, goal_set=cfg.env.goal_set)
+        make_strategy(cfg.coordinator.strategy, goal_space, cfg.env.n_agents, **cfg.coordinator.strategy_kwargs())
+        make_sampler(cfg.sampler.name, cfg.env.n_agents, goal_space.n_goals, **cfg.sampler.kwargs())
+    except ValueError as error:
+        raise ConfigError(f"{error} (coordinator={cfg.coordinator.strategy}, env.layout={cfg.env.layout}, "
+                          f"env.goal_set={cfg.env.goal_set}, env.n_agents={cfg.env.n_agents})") from None
 
 
 def validate(cfg: TrainConfig) -> TrainConfig:
-    """Check every value that the dataclass types do not; raise ``ValueError`` naming the bad one."""
-    _choice(cfg.env.layout, LAYOUTS, "env.layout")
-    _choice(cfg.env.goal_set, GOAL_SETS, "env.goal_set")
-    _choice(cfg.coordinator.strategy, STRATEGIES, "coordinator.strategy")
-    _choice(cfg.coordinator.schedule, SCHEDULES, "coordinator.schedule")
-    _choice(cfg.sampler.name, SAMPLERS, "sampler.name")
-    _choice(cfg.algorithm.name, ALGORITHMS, "algorithm.name")
-    _choice(cfg.model.name, MODELS, "model.name")
-    _choice(cfg.model.activation, ACTIVATIONS, "model.activation")
-    _choice(cfg.logger.name, LOGGERS, "logger.name")
-    _choice(cfg.logger.mode, ("offline", "online", "disabled"), "logger.mode")
-    if cfg.env.n_agents < 1:
-        raise ValueError(f"env.n_agents must be >= 1, got {cfg.env.n_agents}")
-    _positive(cfg.env.num_envs, "env.num_envs")
-    _positive(cfg.beta, "beta")
-    a = cfg.algorithm
-    for name in ("frames_per_batch", "minibatch_size", "epochs", "lr"):
-        _positive(getattr(a, name), f"algorithm.{name}")
-    if a.frames_per_batch % cfg.env.num_envs:
-        raise ValueError(
-            f"algorithm.frames_per_batch ({a.frames_per_batch}) must be a multiple of env.num_envs "
-            f"({cfg.env.num_envs})"
-        )
-    if a.minibatch_size > a.frames_per_batch:
-        raise ValueError(f"algorithm.minibatch_size ({a.minibatch_size}) > frames_per_batch ({a.frames_per_batch})")
-    if not 0 < a.gamma <= 1 or not 0 <= a.gae_lambda <= 1:
-        raise ValueError(f"algorithm.gamma must be in (0, 1] and gae_lambda in [0, 1], got {a.gamma}, {a.gae_lambda}")
-    _positive(a.clip_epsilon, "algorithm.clip_epsilon")
-    _positive(a.kl_coeff, "algorithm.kl_coeff", strict=False)
-    _positive(a.entropy_coeff, "algorithm.entropy_coeff", strict=False)
-    _positive(cfg.model.hidden, "model.hidden")
-    _positive(cfg.model.layers, "model.layers")
-    _positive(cfg.total_frames, "total_frames")
-    _positive(cfg.eval_every, "eval_every")
-    _positive(cfg.eval_episodes, "eval_episodes")
-    _positive(cfg.checkpoint_every, "checkpoint_every")
+    """Check every value of ``cfg``; raise :class:`ConfigError` (a ``ValueError``) naming the key, the bad value
+    and what is allowed."""
+    check_fields(cfg)
     return cfg
+
+
+__all__ = ["AlgorithmConfig", "ConfigError", "CoordinatorConfig", "EnvConfig", "LoggerConfig", "ModelConfig",
+           "SamplerConfig", "TrainConfig", "validate"]

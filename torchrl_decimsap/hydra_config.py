@@ -18,6 +18,7 @@ From Python, without ``@hydra.main`` (tests, notebooks)::
 
 from __future__ import annotations
 
+from dataclasses import fields
 from pathlib import Path
 
 from hydra import compose, initialize_config_dir
@@ -35,9 +36,10 @@ from .config import (
     TrainConfig,
     validate,
 )
+from .validation import ConfigError, unknown_keys
 
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
-"""The repository's ``conf/`` folder (config.yaml and one folder per group)."""
+CONF_DIR = Path(__file__).resolve().parent / "conf"
+"""The package's ``conf/`` folder (config.yaml and one folder per group), package data shipped in the wheel."""
 
 GROUP_SCHEMAS: dict[str, type] = {
     "env": EnvConfig,
@@ -62,7 +64,14 @@ register_configs()
 
 
 def to_train_config(cfg: DictConfig) -> TrainConfig:
-    """A composed DictConfig as a validated :class:`TrainConfig` (interpolations resolved)."""
+    """A composed DictConfig as a validated :class:`TrainConfig` (interpolations resolved).
+
+    Keys the schema lacks (``+misspelt.key=1`` gets past Hydra's struct check) are refused, naming them.
+    """
+    extra = [k for k in unknown_keys(cfg, TrainConfig) if k != "hydra" and not k.startswith("hydra.")]
+    if extra:
+        raise ConfigError(f"unknown config key(s) {extra}: they belong to no config section; the sections and root "
+                          f"keys are {sorted(f.name for f in fields(TrainConfig))} (see --cfg job for the whole config)")
     if OmegaConf.get_type(cfg) is not TrainConfig:
         cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), cfg)
     train_cfg = OmegaConf.to_object(cfg)

@@ -1,8 +1,30 @@
-"""Generators of the package's own randomness (spawns, goals, leaders, messages)."""
+"""Generators of the package's own randomness (spawns, goals, leaders, messages) and the run's random streams.
+
+A run's root ``seed`` is turned into one independent seed per stream with :func:`stream_seed` (numpy's
+``SeedSequence``, keyed by the stream's name), so that, e.g., the evaluation's draws never shift the training's:
+``STREAMS`` lists them.
+"""
 
 from __future__ import annotations
 
+import zlib
+
+import numpy as np
 import torch
+
+STREAMS = ("init", "spawn", "goals", "coordinator", "ppo", "evaluation")
+"""init: torch's global generator (network initialisation, the policy's action draws in collection); spawn: the
+training env's start positions; goals: GoalConditioning's own draws; coordinator: goals, leaders, messages;
+ppo: the minibatch order; evaluation: the evaluation env's start positions and its action draws."""
+
+
+def stream_seed(seed: int, stream: str) -> int:
+    """The seed of ``stream`` (one of :data:`STREAMS`) derived from the root ``seed`` (a 63-bit integer)."""
+    if stream not in STREAMS:
+        raise ValueError(f"unknown random stream {stream!r}; allowed: {list(STREAMS)}")
+    key = zlib.crc32(stream.encode())
+    state = np.random.SeedSequence(int(seed), spawn_key=(key,)).generate_state(2, np.uint32)
+    return int((int(state[0]) << 32 | int(state[1])) & (2**63 - 1))
 
 
 def make_generator(seed: int | None = None) -> torch.Generator:

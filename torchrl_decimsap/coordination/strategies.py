@@ -87,13 +87,19 @@ class Aligned(CoordinationStrategy):
     """x %-aligned: centralized with probability ``p``, else independent.
 
     Give either ``p`` (a probability) or ``target_alignment`` (the measured alignment wanted; ``p`` follows
-    from :func:`p_for_alignment`, e.g. 0.5 gives p = 0.53846 with 3 landmarks and 0.54347 with 6).
+    from :func:`p_for_alignment`, e.g. 0.5 gives p = 0.53846 with 3 landmarks and 0.54347 with 6); with
+    neither, the paper's 50 %-aligned baseline (``target_alignment=0.5``).
     """
+
+    DEFAULT_TARGET = 0.5
 
     def __init__(self, goal_space, n_agents, p: float | None = None, target_alignment: float | None = None):
         super().__init__(goal_space, n_agents)
-        if (p is None) == (target_alignment is None):
-            raise ValueError("aligned needs exactly one of p (a probability) or target_alignment")
+        if p is not None and target_alignment is not None:
+            raise ValueError(f"aligned takes p (a probability) or target_alignment, not both; got p={p} and "
+                             f"target_alignment={target_alignment}")
+        if p is None and target_alignment is None:
+            target_alignment = self.DEFAULT_TARGET
         if target_alignment is not None:
             p = p_for_alignment(target_alignment, goal_space, n_agents)
         if not 0.0 <= p <= 1.0:

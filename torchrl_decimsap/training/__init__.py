@@ -1,6 +1,7 @@
-"""Training (SPEC.md sections 5-7): the loop, the coordinated evaluation, logging and checkpoints."""
+"""Training (SPEC.md sections 5-7): the loop, the coordinated evaluation, logging, checkpoints, run directories."""
 
+from .components import build, load_policy, load_run
 from .evaluation import CoordinatedEvaluator
-from .trainer import build, train
+from .trainer import train
 
-__all__ = ["CoordinatedEvaluator", "build", "train"]
+__all__ = ["CoordinatedEvaluator", "build", "load_policy", "load_run", "train"]

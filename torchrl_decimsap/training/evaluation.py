@@ -48,6 +48,14 @@ class CoordinatedEvaluator:
 
     @torch.no_grad()
     def run(self, policy, deterministic: bool = False, prefix: str = "eval/") -> dict[str, float]:
+        """The measures of ``policy``. The evaluation's randomness (start states, action draws) comes from its own
+        seed, inside a fork of torch's generator: training's random streams are left exactly where they were."""
+        devices = [self.env.device] if self.env.device is not None and self.env.device.type == "cuda" else []
+        with torch.random.fork_rng(devices=devices):
+            torch.manual_seed(self.seed)
+            return self._run(policy, deterministic, prefix)
+
+    def _run(self, policy, deterministic: bool, prefix: str) -> dict[str, float]:
         env, B, N = self.env, self.env.batch_size[0], self.n_agents
         env.set_seed(self.seed)  # the same start states at every evaluation
         finished = torch.zeros(B, dtype=torch.bool)

@@ -6,197 +6,132 @@
     -> every few iterations: the coordinated evaluation
     -> log (metrics.jsonl, wandb/csv) -> checkpoint
 
-Run directory: ``config.yaml`` (the composed config), ``metrics.jsonl``, ``checkpoint.pt``, ``gcg_matrices.pt``
-(gcg: the matrices at every evaluation), and at the end ``curves.png``, ``gcg_matrices.png`` and
-``summary.json``. ``summary.json`` is written last: a directory without it is an unfinished run, which
-``resume=true`` continues from its last checkpoint to the same total budget.
+Run directory: ``config.yaml`` (the composed config), ``provenance.json`` (code and versions of every start),
+``metrics.jsonl``, ``checkpoint.pt``, ``gcg_matrices.pt`` (gcg: the matrices at every evaluation), and at the
+end ``curves.png``, ``gcg_matrices.png`` and ``summary.json``. ``summary.json`` is written last: a directory
+without it is an unfinished run, which ``resume=true`` continues from its last checkpoint to the same total
+budget (:mod:`.run_dir` says what a start may do with a directory).
+
+What a resumed run keeps: every metrics row up to the last checkpoint (later rows are dropped and recomputed),
+the networks, optimiser, coordinator (matrices, samplers, generator) and every random stream, the frame and
+iteration counters, and the budget. What differs from an uninterrupted run: the episodes in flight at the
+checkpoint are not continued (every world starts a fresh episode), so the trajectory after the resume differs.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
 from datetime import datetime
 from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
-from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector
-from torchrl.envs import InitTracker
 from tqdm import tqdm
 
-from .. import keys
 from ..config import TrainConfig, validate
-from ..envs import LandmarksEnv
-from ..goals import GoalSpace
-from ..learners import (
-    PPOLearner,
-    add_critic_inputs,
-    critic_input_module,
-    make_actor,
-    make_critic,
-    recurrent_primers,
-)
+from ..learners import add_critic_inputs
 from ..measures import training_measures
-from ..transforms import GoalCoordinator, goal_env
 from .checkpoint import load_checkpoint, save_checkpoint
-from .evaluation import CoordinatedEvaluator
-from .logging import MetricsLog, read_metrics
-
-SUMMARY = "summary.json"
-
-
-@dataclass
-class Components:
-    env: object
-    coordinator: GoalCoordinator
-    actor: torch.nn.Module
-    critic: torch.nn.Module
-    learner: PPOLearner
-    evaluator: CoordinatedEvaluator
-    goal_space: GoalSpace
-    policy: torch.nn.Module
-    """What the collector runs: the actor (and, for recurrent models, the critic, to carry its state)."""
-
-
-def strategy_kwargs(cfg: TrainConfig) -> dict:
-    c = cfg.coordinator
-    if c.strategy == "aligned":
-        return {"p": c.p, "target_alignment": c.target_alignment}
-    if c.strategy == "gcg":
-        return {"messages": c.messages, "temperature": c.temperature, "alpha": c.alpha,
-                "keep_unvisited": c.keep_unvisited, "schedule": c.schedule}
-    return {}
-
-
-def build(cfg: TrainConfig) -> Components:
-    """Every piece of a run from its config; raises before any file is written when something is wrong."""
-    validate(cfg)
-    torch.manual_seed(cfg.seed)
-    e = cfg.env
-    base = LandmarksEnv(e.layout, num_envs=e.num_envs, n_agents=e.n_agents, max_steps=e.max_steps,
-                        device=cfg.device, seed=cfg.seed)
-    goal_space = GoalSpace(base.n_landmarks, beta=cfg.beta, goal_set=e.goal_set)
-    sampler_kwargs = {"eps": cfg.sampler.eps, "window": cfg.sampler.window} if cfg.sampler.name != "uniform" else {}
-    coordinator = GoalCoordinator.make(cfg.coordinator.strategy, goal_space, e.n_agents, e.num_envs,
-                                       sampler=cfg.sampler.name, sampler_kwargs=sampler_kwargs, seed=cfg.seed,
-                                       **strategy_kwargs(cfg))
-    env = goal_env(base, coordinator, seed=cfg.seed)
-    m, recurrent = cfg.model, cfg.model.name == "gru"
-    if recurrent:  # hidden states travel with the data, zeroed at every reset
-        env.append_transform(InitTracker())
-        env.append_transform(recurrent_primers(e.num_envs, e.n_agents, m.hidden))
-    obs_dim = env.observation_spec[keys.OBSERVATION].shape[-1]
-    actor = make_actor(obs_dim, e.n_agents, m.hidden, m.layers, m.activation, cfg.device, m.name)
-    critic = make_critic(cfg.algorithm.name, obs_dim, e.n_agents, base.n_landmarks, m.hidden, m.layers,
-                         m.activation, cfg.device, m.name)
-    policy = actor
-    if recurrent:  # the critic runs during collection too, so that its hidden state is carried
-        features = critic_input_module(cfg.algorithm.name)
-        policy = TensorDictSequential(actor, *([features] if features else []), critic)
-    learner = PPOLearner(cfg.algorithm, actor, critic)
-    evaluator = CoordinatedEvaluator(e.layout, e.n_agents, goal_space, cfg.eval_episodes, e.max_steps,
-                                     coordinator.observe_other_goals, seed=cfg.seed + 10_000, device=cfg.device,
-                                     recurrent_hidden=m.hidden if recurrent else 0)
-    return Components(env, coordinator, actor, critic, learner, evaluator, goal_space, policy)
-
-
-def _comparable(cfg: TrainConfig) -> dict:
-    d = asdict(cfg)
-    for k in ("run_dir", "resume", "progress"):
-        d.pop(k)
-    return d
-
-
-def find_unfinished_run(cfg: TrainConfig, roots=("outputs", "runs")) -> Path | None:
-    """The newest run directory with the same config (up to run_dir/resume/progress) and no summary yet."""
-    from ..hydra_config import load_config
-
-    found = []
-    for root in roots:
-        for path in Path(root).glob("**/config.yaml") if Path(root).exists() else []:
-            run = path.parent
-            if (run / SUMMARY).exists() or not (run / "checkpoint.pt").exists():
-                continue
-            try:
-                if _comparable(load_config(path)) == _comparable(cfg):
-                    found.append(run)
-            except Exception:  # noqa: BLE001 - not one of ours
-                continue
-    return max(found, key=lambda p: (p / "checkpoint.pt").stat().st_mtime) if found else None
+from .components import Components, build, rng_state, set_rng_state
+from .logging import MetricsLog, read_metrics, write_metrics
+from .provenance import record_start
+from .run_dir import CONFIG, SUMMARY, RunRefused, clear_run, find_unfinished_run, plan
 
 
 def resolve_run_dir(cfg: TrainConfig) -> Path:
-    if cfg.resume and not cfg.run_dir:
-        found = find_unfinished_run(cfg)
-        if found is None:
-            raise FileNotFoundError("resume=true: no unfinished run with this config under outputs/ or runs/; "
-                                    "pass run_dir=<path> to name one")
-        return found
+    """``run_dir``; with ``resume=true`` and none given, the newest unfinished run with this config under
+    ``outputs/`` or ``runs/``; else a new directory under ``runs/``."""
     if cfg.run_dir:
         return Path(cfg.run_dir)
+    if cfg.resume:
+        found = find_unfinished_run(cfg)
+        if found is None:
+            raise RunRefused("resume=true: no unfinished run with this config under outputs/ or runs/; pass "
+                             "run_dir=<path> to name one")
+        return found
     stamp = datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
     return Path("runs") / f"{stamp}_{cfg.coordinator.strategy}_{cfg.env.layout}_b{cfg.beta}_s{cfg.seed}"
 
 
-def _rng_state(c: Components, ppo_gen: torch.Generator) -> dict:
-    base = c.env.base_env
-    return {"torch": torch.get_rng_state(), "env": base._rng.get_state(), "ppo": ppo_gen.get_state(),
-            "conditioning": c.env.transform[1]._rng.get_state()}
-
-
-def _set_rng_state(c: Components, ppo_gen: torch.Generator, state: dict) -> None:
-    torch.set_rng_state(state["torch"])
-    c.env.base_env._rng.set_state(state["env"])
-    ppo_gen.set_state(state["ppo"])
-    c.env.transform[1]._rng.set_state(state["conditioning"])
+def _write_config(run_dir: Path, cfg: TrainConfig) -> None:
+    tmp = run_dir / f"{CONFIG}.tmp"
+    tmp.write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
+    tmp.replace(run_dir / CONFIG)
 
 
 def train(cfg: TrainConfig) -> dict:
-    """Train (or resume) one run; returns ``run_dir``, ``final`` (the last evaluation) and a ``summary`` text."""
-    c = build(cfg)
+    """Train (or resume) one run; returns ``run_dir``, ``final`` (the last evaluation) and a ``summary`` text.
+
+    Every check (the config's values, what the run directory holds, a resume's config) runs before anything
+    is written.
+    """
+    validate(cfg)
     run_dir = resolve_run_dir(cfg)
-    if (run_dir / SUMMARY).exists():
-        if not cfg.resume:
-            raise FileExistsError(f"{run_dir} holds a complete run; pick another run_dir (or resume=true to read it)")
+    todo = plan(cfg, run_dir)
+    c = build(cfg)
+    if todo.kind == "complete":
         summary = json.loads((run_dir / SUMMARY).read_text())
         return {"run_dir": str(run_dir), "final": summary["final"], "summary": f"already complete: {run_dir}"}
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
+    if todo.kind == "overwrite":
+        clear_run(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
-    ppo_gen = torch.Generator().manual_seed(cfg.seed)
-    is_gcg = cfg.coordinator.strategy == "gcg"
+    state = load_checkpoint(run_dir) if todo.kind == "resume" else None
     iteration, frames, wall, matrices = 0, 0, 0.0, {"iteration": [], "frames": [], "matrices": []}
-    state = load_checkpoint(run_dir) if cfg.resume else None
     if state is not None:
         c.learner.load_state_dict(state["learner"])
         c.learner.optimizer.load_state_dict(state["optimizer"])
         c.coordinator.load_state_dict(state["coordinator"])
-        _set_rng_state(c, ppo_gen, state["rng"])
+        set_rng_state(c, state["rng"])
         iteration, frames, wall, matrices = state["iteration"], state["frames"], state["wall_time_s"], state["matrices"]
-        kept = [r for r in read_metrics(run_dir) if r["iteration"] <= iteration]
-        (run_dir / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in kept))
-    elif (run_dir / "metrics.jsonl").exists():
-        (run_dir / "metrics.jsonl").unlink()
-    log = MetricsLog(run_dir, cfg)
+    if todo.kind == "resume":  # keep the rows up to the checkpoint (a truncated last line is dropped too)
+        write_metrics(run_dir, [r for r in read_metrics(run_dir) if r["iteration"] <= iteration])
+        (run_dir / SUMMARY).unlink(missing_ok=True)  # a complete run whose budget was raised: unfinished again
+    _write_config(run_dir, cfg if state is None else _with_budget(run_dir, cfg))
+    record = record_start(run_dir, resumed_at=iteration if todo.kind == "resume" else None)
+    if record.get("differs_from_start"):
+        print(f"note: resumed under other code than the run's start ({', '.join(record['differs_from_start'])}); "
+              f"see {run_dir / 'provenance.json'}")
+    log = MetricsLog(run_dir, cfg, record)
+    try:
+        _loop(cfg, c, run_dir, log, iteration, frames, wall, matrices)
+    finally:
+        log.close()
+    return finish(run_dir, cfg, c, matrices)
+
+
+def _with_budget(run_dir: Path, cfg: TrainConfig) -> TrainConfig:
+    """The stored config with the new budget (what a resume may change in what is learned)."""
+    from ..hydra_config import load_config
+
+    stored = load_config(run_dir / CONFIG)
+    stored.total_frames = cfg.total_frames
+    return stored
+
+
+def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, iteration: int, frames: int,
+          wall: float, matrices: dict) -> None:
+    is_gcg = cfg.coordinator.strategy == "gcg"
     remaining = cfg.total_frames - frames
+    if remaining <= 0:
+        return
     collector = Collector(c.env, c.policy, frames_per_batch=cfg.algorithm.frames_per_batch,
                           total_frames=max(remaining, cfg.algorithm.frames_per_batch),
                           auto_register_policy_transforms=False)
     bar = tqdm(total=cfg.total_frames, initial=frames, unit="fr", disable=not cfg.progress, dynamic_ncols=True)
     last_eval, start = {}, time.perf_counter() - wall
     try:
-        for batch in collector if remaining > 0 else []:
+        for batch in collector:
             iteration += 1
             frames += batch.numel()
             row = {"iteration": iteration, "frames": frames}
             row.update(c.coordinator.update(batch))  # Algorithm 1: the coordinator learns from the batch first
             row.update(training_measures(batch, c.goal_space))
             add_critic_inputs(cfg.algorithm.name, batch, c.actor)
-            row.update(c.learner.learn(batch, c.coordinator, ppo_gen))
+            row.update(c.learner.learn(batch, c.coordinator, c.ppo_generator))
             collector.update_policy_weights_()
             last = frames >= cfg.total_frames
             if iteration % cfg.eval_every == 0 or last:
@@ -216,7 +151,7 @@ def train(cfg: TrainConfig) -> dict:
                 save_checkpoint(run_dir, {
                     "iteration": iteration, "frames": frames, "wall_time_s": row["wall_time_s"],
                     "learner": c.learner.state_dict(), "optimizer": c.learner.optimizer.state_dict(),
-                    "coordinator": c.coordinator.state_dict(), "rng": _rng_state(c, ppo_gen), "matrices": matrices,
+                    "coordinator": c.coordinator.state_dict(), "rng": rng_state(c), "matrices": matrices,
                 })
                 if is_gcg:
                     torch.save(matrices, run_dir / "gcg_matrices.pt")
@@ -225,8 +160,6 @@ def train(cfg: TrainConfig) -> dict:
     finally:
         bar.close()
         collector.shutdown()
-        log.close()
-    return finish(run_dir, cfg, c, matrices)
 
 
 def finish(run_dir: Path, cfg: TrainConfig, c: Components, matrices: dict) -> dict:
@@ -241,10 +174,16 @@ def finish(run_dir: Path, cfg: TrainConfig, c: Components, matrices: dict) -> di
     evals = [r for r in rows if r.get("eval/reward_normalized") is not None]
     final = {k: v for k, v in (evals[-1] if evals else {}).items() if not k.startswith(("eval/goal/", "train/goal/"))}
     summary = {"run_dir": str(run_dir), "figure": str(figure), "frames": rows[-1]["frames"] if rows else 0,
+               "iterations": rows[-1]["iteration"] if rows else 0,
                "wall_time_s": rows[-1]["wall_time_s"] if rows else 0.0, "final": final}
-    (run_dir / SUMMARY).write_text(json.dumps(summary, indent=1))
+    tmp = run_dir / f"{SUMMARY}.tmp"
+    tmp.write_text(json.dumps(summary, indent=1))
+    tmp.replace(run_dir / SUMMARY)
     text = (f"run: {run_dir}\nfigure: {figure}\nframes: {summary['frames']}  wall time: {summary['wall_time_s']:.0f} s\n"
             + "  ".join(f"{k}={v:.3f}" for k, v in final.items()
                         if k in ("eval/reward_normalized", "eval/success_rate", "train/alignment")
                         and isinstance(v, float)))
     return {"run_dir": str(run_dir), "final": final, "summary": text}
+
+
+__all__ = ["finish", "resolve_run_dir", "train"]

@@ -29,7 +29,7 @@ from ..goals import GoalSpace
 from ..measures import finished_episodes
 from ..samplers import GoalSampler, make_sampler
 from .goal_conditioning import GoalConditioning
-from ..seeding import make_generator
+from ..seeding import make_generator, stream_seed
 
 
 class GoalCoordinator(Transform):
@@ -173,14 +173,20 @@ def goal_env(
     **strategy_kwargs,
 ) -> TransformedEnv:
     """``env`` (a :class:`~torchrl_decimsap.envs.LandmarksEnv`) + a :class:`GoalCoordinator` + a
-    :class:`GoalConditioning` sharing one goal space; ``transform[0]`` is the coordinator."""
+    :class:`GoalConditioning` sharing one goal space; ``transform[0]`` is the coordinator. ``seed`` is the root
+    of the two transforms' separate random streams (:func:`~torchrl_decimsap.seeding.stream_seed`)."""
     base = env.base_env if isinstance(env, TransformedEnv) else env
     if isinstance(strategy, GoalCoordinator):
         coordinator = strategy
     else:
         goal_space = GoalSpace(base.n_landmarks, beta=beta, goal_set=goal_set)
         coordinator = GoalCoordinator.make(strategy, goal_space, base.n_agents, base.num_envs, sampler=sampler,
-                                           sampler_kwargs=sampler_kwargs, seed=seed, **strategy_kwargs)
+                                           sampler_kwargs=sampler_kwargs, seed=stream(seed, "coordinator"),
+                                           **strategy_kwargs)
     conditioning = GoalConditioning(coordinator.goal_space, observe_other_goals=coordinator.observe_other_goals,
-                                    seed=seed)
+                                    seed=stream(seed, "goals"))
     return TransformedEnv(env, Compose(coordinator, conditioning))
+
+
+def stream(seed: int | None, name: str) -> int | None:
+    return None if seed is None else stream_seed(seed, name)

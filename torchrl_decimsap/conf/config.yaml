@@ -16,6 +16,9 @@ beta: 2.0
 seed: 0
 
 hydra:
+  callbacks:
+    prepare_runs:  # validates every value and picks a resumed run's directory before any directory is made
+      _target_: torchrl_decimsap.hydra_callbacks.PrepareRuns
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${coordinator.strategy}_${env.layout}_b${beta}_s${seed}
   sweep:

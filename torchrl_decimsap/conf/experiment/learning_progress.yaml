@@ -12,6 +12,8 @@ logger:
   group: learning_progress
 
 hydra:
+  sweep:
+    dir: multirun/learning_progress  # stable: the same command with resume=true continues the sweep
   sweeper:
     params:
       coordinator: independent,centralized,gcg

@@ -12,6 +12,8 @@ logger:
   group: beta
 
 hydra:
+  sweep:
+    dir: multirun/beta  # stable: the same command with resume=true continues the sweep
   sweeper:
     params:
       beta: 1,2,4,8

@@ -13,6 +13,8 @@ logger:
   group: cooperative_only
 
 hydra:
+  sweep:
+    dir: multirun/cooperative_only  # stable: the same command with resume=true continues the sweep
   sweeper:
     params:
       coordinator: independent,centralized,gcg

@@ -12,6 +12,8 @@ logger:
   group: recurrent
 
 hydra:
+  sweep:
+    dir: multirun/recurrent  # stable: the same command with resume=true continues the sweep
   sweeper:
     params:
       coordinator: independent,centralized,gcg

@@ -12,6 +12,8 @@ logger:
   group: messages
 
 hydra:
+  sweep:
+    dir: multirun/messages  # stable: the same command with resume=true continues the sweep
   sweeper:
     params:
       coordinator.messages: 21,30,40

@@ -12,6 +12,8 @@ logger:
   group: both_goals_ctde
 
 hydra:
+  sweep:
+    dir: multirun/both_goals_ctde  # stable: the same command with resume=true continues the sweep
   sweeper:
     params:
       coordinator: independent,both_goals

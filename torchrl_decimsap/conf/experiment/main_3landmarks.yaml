@@ -8,12 +8,12 @@ defaults:
 beta: 2.0
 total_frames: 15000000
 threads: 1
-coordinator:
-  target_alignment: 0.5
 logger:
   group: main_3landmarks
 
 hydra:
+  sweep:
+    dir: multirun/main_3landmarks  # stable: the same command with resume=true continues the sweep
   sweeper:
     params:
       coordinator: independent,aligned,centralized,gcg

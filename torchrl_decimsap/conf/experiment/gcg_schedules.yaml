@@ -14,6 +14,8 @@ logger:
   group: gcg_schedules
 
 hydra:
+  sweep:
+    dir: multirun/gcg_schedules  # stable: the same command with resume=true continues the sweep
   sweeper:
     params:
       coordinator.schedule: batch,minibatch

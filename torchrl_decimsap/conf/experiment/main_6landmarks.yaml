@@ -8,12 +8,12 @@ defaults:
 beta: 2.0
 total_frames: 40000000
 threads: 1  # two runs side by side on two cores
-coordinator:
-  target_alignment: 0.5  # used by the aligned runs
 logger:
   group: main_6landmarks
 
 hydra:
+  sweep:
+    dir: multirun/main_6landmarks  # stable: the same command with resume=true continues the sweep
   sweeper:
     params:
       coordinator: independent,aligned,centralized,gcg

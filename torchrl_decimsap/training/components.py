@@ -1,0 +1,125 @@
+"""Every piece of a run from its config, the random streams that drive them, and a trained run loaded back.
+
+Each piece draws from its own stream of the root seed (:data:`~torchrl_decimsap.seeding.STREAMS`): torch's
+global generator (network initialisation and the policy's draws in collection), the training env's spawns,
+GoalConditioning's goals, the coordinator, PPO's minibatch order and the evaluation (which runs inside its own
+fork of torch's generator), so that changing ``eval_every`` or ``eval_episodes`` leaves training unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from tensordict.nn import TensorDictSequential
+from torchrl.envs import InitTracker
+
+from .. import keys
+from ..config import TrainConfig, validate
+from ..envs import LandmarksEnv
+from ..goals import GoalSpace
+from ..learners import PPOLearner, critic_input_module, make_actor, make_critic, recurrent_primers
+from ..seeding import stream_seed
+from ..transforms import GoalCoordinator, goal_env
+from .evaluation import CoordinatedEvaluator
+
+
+@dataclass
+class Components:
+    env: object
+    coordinator: GoalCoordinator
+    actor: torch.nn.Module
+    critic: torch.nn.Module
+    learner: PPOLearner
+    evaluator: CoordinatedEvaluator
+    goal_space: GoalSpace
+    policy: torch.nn.Module
+    """What the collector runs: the actor (and, for recurrent models, the critic, to carry its state)."""
+    ppo_generator: torch.Generator
+    """PPO's minibatch order."""
+
+
+def build(cfg: TrainConfig, num_envs: int | None = None) -> Components:
+    """Every piece of a run from its config; raises before any file is written when something is wrong.
+
+    ``num_envs`` replaces ``env.num_envs`` (e.g. 1 to load a trained policy cheaply).
+    """
+    validate(cfg)
+    seed = lambda stream: stream_seed(cfg.seed, stream)  # noqa: E731
+    torch.manual_seed(seed("init"))
+    e = cfg.env
+    B = num_envs or e.num_envs
+    base = LandmarksEnv(e.layout, num_envs=B, n_agents=e.n_agents, max_steps=e.max_steps, device=cfg.device,
+                        seed=seed("spawn"))
+    goal_space = GoalSpace(base.n_landmarks, beta=cfg.beta, goal_set=e.goal_set)
+    coordinator = GoalCoordinator.make(cfg.coordinator.strategy, goal_space, e.n_agents, B,
+                                       sampler=cfg.sampler.name, sampler_kwargs=cfg.sampler.kwargs(),
+                                       seed=seed("coordinator"), **cfg.coordinator.strategy_kwargs())
+    env = goal_env(base, coordinator)
+    env.transform[1]._rng.manual_seed(seed("goals"))
+    m, recurrent = cfg.model, cfg.model.name == "gru"
+    if recurrent:  # hidden states travel with the data, zeroed at every reset
+        env.append_transform(InitTracker())
+        env.append_transform(recurrent_primers(B, e.n_agents, m.hidden))
+    obs_dim = env.observation_spec[keys.OBSERVATION].shape[-1]
+    actor = make_actor(obs_dim, e.n_agents, m.hidden, m.layers, m.activation, cfg.device, m.name)
+    critic = make_critic(cfg.algorithm.name, obs_dim, e.n_agents, base.n_landmarks, m.hidden, m.layers,
+                         m.activation, cfg.device, m.name)
+    policy = actor
+    if recurrent:  # the critic runs during collection too, so that its hidden state is carried
+        features = critic_input_module(cfg.algorithm.name)
+        policy = TensorDictSequential(actor, *([features] if features else []), critic)
+    learner = PPOLearner(cfg.algorithm, actor, critic)
+    evaluator = CoordinatedEvaluator(e.layout, e.n_agents, goal_space, cfg.eval_episodes, e.max_steps,
+                                     coordinator.observe_other_goals, seed=seed("evaluation"), device=cfg.device,
+                                     recurrent_hidden=m.hidden if recurrent else 0)
+    ppo_generator = torch.Generator().manual_seed(seed("ppo"))
+    return Components(env, coordinator, actor, critic, learner, evaluator, goal_space, policy, ppo_generator)
+
+
+def rng_state(c: Components) -> dict:
+    return {"torch": torch.get_rng_state(), "env": c.env.base_env._rng.get_state(),
+            "ppo": c.ppo_generator.get_state(), "conditioning": c.env.transform[1]._rng.get_state()}
+
+
+def set_rng_state(c: Components, state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    c.env.base_env._rng.set_state(state["env"])
+    c.ppo_generator.set_state(state["ppo"])
+    c.env.transform[1]._rng.set_state(state["conditioning"])
+
+
+def load_policy(run_dir: str | Path, deterministic: bool | None = None):
+    """A trained run's policy in one call: the actor of ``run_dir``'s last checkpoint, in eval mode.
+
+    It reads ``("agents", "observation")`` (the goal-conditioned observation of the run's env stack) and writes
+    ``("agents", "action")``; use it with :class:`~torchrl_decimsap.training.CoordinatedEvaluator`,
+    :func:`~torchrl_decimsap.envs.render.record_episode` or an env from :func:`load_run`. ``deterministic``
+    is accepted for symmetry with the evaluator and ignored here (set the exploration type when calling).
+    """
+    return load_run(run_dir).actor.eval()
+
+
+def load_run(run_dir: str | Path, num_envs: int | None = 1) -> Components:
+    """A run's pieces (config from ``config.yaml``, networks, optimiser and coordinator from its last checkpoint),
+    with ``num_envs`` worlds in its env (``None``: the run's own number)."""
+    from ..hydra_config import load_config
+    from .checkpoint import load_checkpoint
+
+    run_dir = Path(run_dir)
+    cfg = load_config(run_dir / "config.yaml")
+    state = load_checkpoint(run_dir)
+    if state is None:
+        raise FileNotFoundError(f"{run_dir} has no checkpoint.pt yet: nothing trained to load")
+    c = build(cfg, num_envs=num_envs)
+    c.learner.load_state_dict(state["learner"])
+    learned = state["coordinator"]
+    if num_envs is not None and num_envs != cfg.env.num_envs:  # per-world buffers of another shape: keep the
+        per_world = ("goal_index", "message", "is_leader")     # learned state (matrices, samplers) only
+        learned = {k: v for k, v in learned.items() if k not in per_world}
+    c.coordinator.load_state_dict(learned, strict=False)
+    return c
+
+
+__all__ = ["Components", "build", "load_policy", "load_run", "rng_state", "set_rng_state"]
