@@ -142,3 +142,134 @@ def test_one_agent_and_many_agents():
         env = LandmarksEnv("landmarks6", num_envs=2, n_agents=n, seed=0)
         td = rollout(env, 5, seed=0)
         assert td["next", "agents", "observation"].shape == (2, 5, n, 2 * (4 + 6 + n - 1))
+
+
+# ------------------------------------------------------------------------------------------ bad input at step
+def _state(env):
+    return env.world.positions.clone(), env.world.headings.clone(), env._steps.clone()
+
+
+def _assert_unchanged(env, before):
+    after = _state(env)
+    assert all(torch.equal(a, b) for a, b in zip(before, after))
+
+
+@pytest.mark.parametrize("value", [9, -1, 100])
+def test_out_of_range_actions_are_refused_before_any_physics(value):
+    env = LandmarksEnv("landmarks3", num_envs=3, seed=0)
+    td = env.reset()
+    td = step_mdp(env.step(td.set(("agents", "action"), torch.full((3, 2), 7))))  # moving, so physics would show
+    before = _state(env)
+    action = torch.full((3, 2), 4)
+    action[1, 0] = value
+    action[2, 1] = value
+    td["agents", "action"] = action
+    with pytest.raises(ValueError, match=rf"action {value} of agent 0 in world 1 is out of range \(2 bad of 6\): "
+                                         r"actions must be integers in 0\.\.8"):
+        env.step(td)
+    _assert_unchanged(env, before)
+
+
+def test_out_of_range_action_is_refused_through_goal_conditioning():
+    from torchrl.envs import TransformedEnv
+
+    from torchrl_decimsap import GoalConditioning
+
+    env = TransformedEnv(LandmarksEnv("landmarks3", num_envs=2, seed=0), GoalConditioning(seed=0))
+    td = env.reset()
+    before = _state(env.base_env)
+    td["agents", "action"] = torch.tensor([[4, 4], [4, 9]])
+    with pytest.raises(ValueError, match="action 9 of agent 1 in world 1 is out of range"):
+        env.step(td)
+    _assert_unchanged(env.base_env, before)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64, torch.bool])
+def test_float_and_bool_actions_are_refused(dtype):
+    env = LandmarksEnv("landmarks3", num_envs=2, seed=0)
+    td = env.reset()
+    before = _state(env)
+    td["agents", "action"] = torch.ones(2, 2, dtype=dtype)
+    with pytest.raises(ValueError, match=rf"action must hold integer categorical indices in 0\.\.8, got dtype {dtype}"):
+        env.step(td)
+    _assert_unchanged(env, before)
+
+
+def test_wrong_shape_actions_are_refused():
+    from tensordict import TensorDict
+
+    env = LandmarksEnv("landmarks3", num_envs=2, seed=0)
+    td = env.reset()
+    before = _state(env)
+    td["agents", "action"] = torch.nn.functional.one_hot(torch.full((2, 2), 4), 9).float()
+    with pytest.raises(ValueError, match=r"action must have shape \[num_envs=2, n_agents=2\] or \[2, 2, 1\], "
+                                         r"got \[2, 2, 9\] \(one-hot actions are not accepted: pass action.argmax"):
+        env.step(td)
+    flat = TensorDict({"agents": {"action": torch.full((2, 4), 4)}}, batch_size=[2])  # B * N * 2 entries
+    with pytest.raises(ValueError, match=r"action must have shape \[num_envs=2, n_agents=2\] or \[2, 2, 1\], "
+                                         r"got \[2, 4\]$"):
+        env.step(flat)
+    _assert_unchanged(env, before)
+
+
+def test_boundary_actions_and_integer_dtypes_are_accepted():
+    """Actions 0 (back, turn left) and 8 (forward, turn right) work; [B, N, 1] and any integer dtype give the same
+    step as [B, N] long."""
+    start = [[100.0, 200.0], [300.0, 200.0]]
+    action = torch.tensor([[0, 8], [8, 0]])
+    outs = []
+    for a in [action, action.unsqueeze(-1), action.to(torch.uint8), action.to(torch.int8)]:
+        env = LandmarksEnv("landmarks3", num_envs=2, seed=0)
+        td = env.place(start, headings=[0.0, 0.0])
+        td["agents", "action"] = a
+        outs.append(env.step(td))
+    pos = [o["next", "agents", "position"] for o in outs]
+    assert all(torch.equal(p, pos[0]) for p in pos[1:])
+    dx = pos[0][..., 0] - torch.tensor(start)[:, 0]
+    assert (dx[[0, 1], [0, 1]] < 0).all() and (dx[[0, 1], [1, 0]] > 0).all()  # 0 backs off, 8 pushes forward
+    heading = outs[0]["next", "agents", "heading"][..., 0]
+    assert (heading[[0, 1], [0, 1]] < 0).all() and (heading[[0, 1], [1, 0]] > 0).all()  # 0 turns -, 8 turns +
+
+
+# ------------------------------------------------------------------------------------ bad input at placement
+def test_non_finite_placement_is_refused():
+    env = LandmarksEnv("landmarks3", num_envs=2, seed=0)
+    env.place([[100.0, 100.0], [200.0, 200.0]])
+    before = _state(env)
+    nan, inf = float("nan"), float("inf")
+    with pytest.raises(ValueError, match=r"agent 1 of world 0 at \[nan, 100.0\] has a non-finite position: "
+                                         r"coordinates must be finite numbers"):
+        env.place([[100.0, 100.0], [nan, 100.0]])
+    with pytest.raises(ValueError, match=r"agent 0 of world 0 at \[inf, 100.0\] has a non-finite position"):
+        env.place([[inf, 100.0], [200.0, 200.0]])
+    with pytest.raises(ValueError, match=r"agent 0 of world 0 has a non-finite heading inf: "
+                                         r"headings must be finite \(radians\)"):
+        env.place([[100.0, 100.0], [200.0, 200.0]], headings=[inf, 0.0])
+    with pytest.raises(ValueError, match=r"agent 1 of world 1 has a non-finite heading nan"):
+        env.place([[100.0, 100.0], [200.0, 200.0]], headings=[[0.0, 0.0], [0.0, nan]])
+    _assert_unchanged(env, before)
+
+
+def test_non_finite_reset_keys_are_refused():
+    env = LandmarksEnv("landmarks3", num_envs=3, seed=0)
+    td = env.reset()
+    before = _state(env)
+    pos = torch.tensor([[100.0, 100.0], [200.0, 200.0]]).expand(3, 2, 2).clone()
+    pos[2, 0, 1] = float("nan")
+    td["agents", "spawn_position"] = pos
+    td["_reset"] = torch.tensor([[False], [True], [True]])
+    with pytest.raises(ValueError, match=r"agent 0 of world 2 at \[100.0, nan\] has a non-finite position"):
+        env.reset(td.clone())
+    td["agents", "spawn_position"][2, 0, 1] = 100.0
+    td["agents", "spawn_heading"] = torch.tensor([[0.0, 0.0], [0.0, float("-inf")], [0.0, 0.0]])
+    with pytest.raises(ValueError, match=r"agent 1 of world 1 has a non-finite heading -inf"):
+        env.reset(td.clone())
+    td["agents", "spawn_heading"] = torch.zeros(3, 2, 2)
+    with pytest.raises(ValueError, match=r"spawn_heading must have shape \[num_envs=3, n_agents=2\] or \[3, 2, 1\], "
+                                         r"got \(3, 2, 2\)"):
+        env.reset(td.clone())
+    _assert_unchanged(env, before)
+    td["agents", "spawn_heading"] = torch.zeros(3, 2, 1)
+    td["agents", "spawn_position"][0] = float("nan")  # world 0 is not reset: its row is not used
+    out = env.reset(td)
+    assert out["agents", "position"][1:].tolist() == [[[100.0, 100.0], [200.0, 200.0]]] * 2

@@ -108,3 +108,71 @@ def test_bad_input():
     env.reset()
     with pytest.raises(ValueError, match=r"action 9 of agent_0 is not in Discrete\(9\)"):
         env.step({"agent_0": 9, "agent_1": 0})
+
+
+def test_aec_api():
+    from pettingzoo.test import api_test
+
+    from torchrl_decimsap.envs.pettingzoo import env as aec_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        api_test(aec_env("landmarks3", seed=0, max_steps=50), num_cycles=100)
+
+
+def test_non_finite_reset_options_are_refused():
+    env = torchrl_decimsap.parallel_env("landmarks3", seed=0)
+    env.reset(options={"positions": [[100.0, 100.0], FREE3], "headings": [0.5, 1.0]})
+    before = env.state()
+    with pytest.raises(ValueError, match=r"agent 0 of world 0 at \[nan, 100.0\] has a non-finite position: "
+                                         r"coordinates must be finite numbers"):
+        env.reset(options={"positions": [[float("nan"), 100.0], FREE3]})
+    with pytest.raises(ValueError, match=r"agent 1 of world 0 has a non-finite heading inf: "
+                                         r"headings must be finite \(radians\)"):
+        env.reset(options={"headings": [0.0, float("inf")]})  # without positions too
+    with pytest.raises(ValueError, match=r"agent 1 of world 0 has a non-finite heading nan"):
+        env.reset(options={"positions": [[100.0, 100.0], FREE3], "headings": [0.0, float("nan")]})
+    assert np.array_equal(env.state(), before)
+
+
+@pytest.mark.parametrize(
+    "actions, message",
+    [
+        ({"agent_0": 9, "agent_1": 0}, r"action 9 of agent_0 is not in Discrete\(9\): actions are integers in 0\.\.8"),
+        ({"agent_0": 4, "agent_1": -1}, r"action -1 of agent_1 is not in Discrete\(9\)"),
+        ({"agent_0": np.int64(100), "agent_1": 0}, r"action 100 of agent_0 is not in Discrete\(9\)"),
+        ({"agent_0": 3.0, "agent_1": 0}, r"action 3\.0 of agent_0 is not in Discrete\(9\): .*\(not bools or floats\)"),
+        ({"agent_0": np.float32(3.0), "agent_1": 0}, r"action (np\.float32\()?3\.0\)? of agent_0 is not in"),
+        ({"agent_0": True, "agent_1": 0}, r"action True of agent_0 is not in Discrete\(9\)"),
+        ({"agent_0": np.array([1, 2]), "agent_1": 0}, r"action ndarray of shape \[2\] of agent_0 is not in"),
+        ({"agent_0": None, "agent_1": 0}, r"action None of agent_0 is not in"),
+        ({"agent_0": 4, "agent_1": 4, "agent_7": 4},
+         r"unknown agent\(s\) \['agent_7'\]; possible agents: \['agent_0', 'agent_1'\]"),
+        ({"agent_0": 4}, r"no action for live agent\(s\) \['agent_1'\]: step\(\) needs one for each of"),
+        ([4, 4], r"step\(\) takes a dict \{agent: action\}, got list"),
+    ],
+)
+def test_bad_actions_are_refused_before_any_physics(actions, message):
+    env = torchrl_decimsap.parallel_env("landmarks3", seed=0)
+    env.reset(seed=0)
+    env.step({"agent_0": 7, "agent_1": 7})  # moving, so a physics step would show
+    before, steps = env.state(), env._steps
+    with pytest.raises(ValueError, match=message):
+        env.step(actions)
+    assert np.array_equal(env.state(), before) and env._steps == steps and env.agents == ["agent_0", "agent_1"]
+
+
+def test_boundary_and_integer_typed_actions_are_accepted():
+    env = torchrl_decimsap.parallel_env("landmarks3", seed=0)
+    env.reset(options={"positions": [[100.0, 200.0], [300.0, 200.0]], "headings": [0.0, 0.0]})
+    env.step({"agent_0": 0, "agent_1": np.int64(8)})
+    x0, x1 = env.state()[0], env.state()[5]
+    assert x0 < 100.0 and x1 > 300.0  # 0 backs off, 8 pushes forward
+    env.step({"agent_0": np.uint8(8), "agent_1": np.array(0, dtype=np.int8)})
+    env.step({"agent_0": torch.tensor(4), "agent_1": np.int32(4)})
+    # a finished agent's action is accepted and ignored (TorchRL's wrapper sends one for every agent)
+    env.reset(options={"goals": ["100", "001"], "positions": [AT_LANDMARK3[0], FREE3]})
+    env.step(NULL)
+    assert env.agents == ["agent_1"]
+    env.step({"agent_0": 8, "agent_1": NULL_ACTION})
+    assert env.state()[:2].tolist() == pytest.approx([47.0, 350.0])

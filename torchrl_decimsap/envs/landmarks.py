@@ -11,13 +11,15 @@ Keys (``B = num_envs``, ``N = n_agents``, ``L`` landmarks), see :mod:`torchrl_de
 - ``("agents", "position")`` ``[B, N, 2]`` and ``("agents", "heading")`` ``[B, N, 1]`` (radians), for
   rendering and analysis; policies should read ``observation`` only;
 - ``("agents", "action")`` ``[B, N]``: a categorical of 9, ``3 * force_index + turn_index`` (indices 0, 1, 2
-  mean -1, 0, +1; 4 is the null action), see :func:`~torchrl_decimsap.envs.world.encode_action`;
+  mean -1, 0, +1; 4 is the null action), see :func:`~torchrl_decimsap.envs.world.encode_action`; any
+  integer dtype, ``[B, N, 1]`` also taken. Refused with a ``ValueError`` before any physics: other shapes
+  (one-hot included), float or bool dtypes, values outside 0..8;
 - ``("agents", "reward")`` ``[B, N, 1]`` (zeros); root ``done``/``terminated``/``truncated`` ``[B, 1]`` and
   ``step_count`` ``[B, 1]`` (steps since the world's reset).
 
 Placing agents by hand (tests, figures): pass ``("agents", "spawn_position")`` ``[B, N, 2]`` and optionally
 ``("agents", "spawn_heading")`` ``[B, N]`` in the tensordict given to :meth:`reset`; only the rows of the
-worlds being reset are used. :meth:`place` does this for you::
+worlds being reset are used (and checked: finite, inside the room, no overlaps). :meth:`place` does this for you::
 
     env = LandmarksEnv("landmarks3", num_envs=1)
     td = env.place([[100.0, 200.0], [300.0, 200.0]], headings=[0.0, 3.14])
@@ -35,6 +37,12 @@ from .geometry import observation_size, observe, other_agents_index, wrap_angle
 from .layouts import Layout, get_layout
 from .world import N_ACTIONS, LandmarksWorld
 from ..seeding import make_generator
+
+_INTEGER_DTYPES = frozenset(
+    d for d in (torch.uint8, torch.int8, torch.int16, torch.int32, torch.int64,
+                getattr(torch, "uint16", None), getattr(torch, "uint32", None), getattr(torch, "uint64", None))
+    if d is not None
+)
 
 
 class LandmarksEnv(EnvBase):
@@ -122,10 +130,9 @@ class LandmarksEnv(EnvBase):
             positions, headings = self.world.sample_spawn(env_ids.numel(), self._rng)
             given = None if tensordict is None else tensordict.get(keys.SPAWN_POSITION, None)
             if given is not None:
-                positions = self._check_placement(given, env_ids)
-                given_h = tensordict.get(keys.SPAWN_HEADING, None)
+                positions, given_h = self._check_placement(given, tensordict.get(keys.SPAWN_HEADING, None), env_ids)
                 if given_h is not None:
-                    headings = given_h.reshape(self.num_envs, self.n_agents).to(torch.float64).cpu()[env_ids]
+                    headings = given_h
             self.world.reset(env_ids, positions, headings)
             self._steps[env_ids] = 0
         false = torch.zeros(self.num_envs, 1, dtype=torch.bool)
@@ -133,23 +140,34 @@ class LandmarksEnv(EnvBase):
         out.update({keys.DONE: false, keys.TERMINATED: false.clone(), keys.TRUNCATED: false.clone()})
         return out.to(self.device) if self.device != torch.device("cpu") else out
 
-    def _check_placement(self, given: torch.Tensor, env_ids: torch.Tensor) -> torch.Tensor:
+    def _check_placement(self, given, given_h, env_ids: torch.Tensor):
+        """The rows ``env_ids`` of the spawn positions ``[B, N, 2]`` and headings (``[B, N]``, ``[B, N, 1]`` or
+        None), float64 on the CPU; ValueError if their shape is wrong or the placement is not allowed."""
+        B, N = self.num_envs, self.n_agents
         given = torch.as_tensor(given).to(torch.float64).cpu()
-        if given.shape != (self.num_envs, self.n_agents, 2):
+        if given.shape != (B, N, 2):
             raise ValueError(
-                f"spawn_position must have shape [num_envs={self.num_envs}, n_agents={self.n_agents}, 2], "
-                f"got {tuple(given.shape)}"
+                f"spawn_position must have shape [num_envs={B}, n_agents={N}, 2], got {tuple(given.shape)}"
             )
-        positions = given[env_ids]
-        problem = self.world.placement_error(positions)
+        positions, headings = given[env_ids], None
+        if given_h is not None:
+            given_h = torch.as_tensor(given_h).to(torch.float64).cpu()
+            if given_h.shape not in ((B, N), (B, N, 1)):
+                raise ValueError(
+                    f"spawn_heading must have shape [num_envs={B}, n_agents={N}] or [{B}, {N}, 1], "
+                    f"got {tuple(given_h.shape)}"
+                )
+            headings = given_h.reshape(B, N)[env_ids]
+        problem = self.world.placement_error(positions, headings, world_ids=env_ids)
         if problem:
             raise ValueError(problem)
-        return positions
+        return positions, headings
 
     def place(self, positions, headings=None, env_ids=None) -> TensorDictBase:
         """Reset worlds ``env_ids`` (default: all) with agents at ``positions`` (``[N, 2]`` for every world or
         ``[B, N, 2]``) and ``headings`` (``[N]`` or ``[B, N]``, radians; default: random). Returns the reset
-        tensordict (the other worlds' rows show their current state)."""
+        tensordict (the other worlds' rows show their current state). Non-finite values, agents outside the
+        room or overlapping a landmark or each other raise ``ValueError``."""
         B, N = self.num_envs, self.n_agents
         pos = torch.as_tensor(positions, dtype=torch.float64)
         if pos.shape == (N, 2):
@@ -172,8 +190,7 @@ class LandmarksEnv(EnvBase):
 
     # ------------------------------------------------------------------------------------------- step
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        actions = tensordict.get(keys.ACTION).reshape(self.num_envs, self.n_agents).cpu().long()
-        touches = self.world.step(actions)
+        touches = self.world.step(self._check_actions(tensordict.get(keys.ACTION)))
         self._steps += 1
         truncated = (self._steps >= self.max_steps).unsqueeze(-1)
         out = self._output(touches)
@@ -186,6 +203,31 @@ class LandmarksEnv(EnvBase):
             }
         )
         return out.to(self.device) if self.device != torch.device("cpu") else out
+
+    def _check_actions(self, action: torch.Tensor) -> torch.Tensor:
+        """``action`` as ``[B, N]`` long on the CPU; ValueError for a wrong dtype, shape or value."""
+        B, N = self.num_envs, self.n_agents
+        if action.shape != (B, N) and action.shape != (B, N, 1):
+            one_hot = action.shape == (B, N, N_ACTIONS)
+            hint = " (one-hot actions are not accepted: pass action.argmax(-1))" if one_hot else ""
+            raise ValueError(
+                f"action must have shape [num_envs={B}, n_agents={N}] or [{B}, {N}, 1], "
+                f"got {list(action.shape)}{hint}"
+            )
+        if action.dtype not in _INTEGER_DTYPES:
+            raise ValueError(
+                f"action must hold integer categorical indices in 0..{N_ACTIONS - 1}, got dtype {action.dtype}"
+            )
+        action = action.reshape(B, N).cpu().long()
+        lo, hi = action.aminmax()  # one reduction: cheaper than a mask and .any() when nothing is wrong
+        if lo.item() < 0 or hi.item() >= N_ACTIONS:
+            bad = (action < 0) | (action >= N_ACTIONS)
+            b, n = [int(v) for v in bad.nonzero()[0]]
+            raise ValueError(
+                f"action {int(action[b, n])} of agent {n} in world {b} is out of range ({int(bad.sum())} bad of "
+                f"{B * N}): actions must be integers in 0..{N_ACTIONS - 1} (3 * force_index + turn_index)"
+            )
+        return action
 
     def _output(self, touches: torch.Tensor) -> TensorDict:
         positions = self.world.positions.float()

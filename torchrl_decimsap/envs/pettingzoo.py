@@ -10,13 +10,16 @@ rules (:class:`~torchrl_decimsap.goal_episodes.GoalEpisodes`) as the TorchRL sta
 
 ``reset`` options: ``"goals"`` (one per agent: index, bit-string name or multi-hot; default uniform draws from
 the goal set), ``"positions"`` (``[[x, y], ...]`` one per agent) and ``"headings"`` (radians, one per agent;
-default uniform). An agent leaves ``env.agents`` when its goal is achieved (terminated, its one reward paid)
+default uniform); non-finite values, agents outside the room or overlapping a landmark or each other raise
+``ValueError``. An agent leaves ``env.agents`` when its goal is achieved (terminated, its one reward paid)
 but its body stays in the arena as an obstacle; everyone is truncated at the time limit.
 
 Actions: ``Discrete(9)``, ``3 * force_index + turn_index`` with indices 0, 1, 2 meaning -1, 0, +1
-(4 = do nothing). ``infos[agent]`` holds the agent's ``touches`` (bool per landmark) and its ``goal_index``
-(``env.goal_space.names[goal_index]`` is the goal's bit string); tensors only, so TorchRL's
-``PettingZooWrapper`` can carry them.
+(4 = do nothing). ``step`` needs one for every agent in ``env.agents`` (finished agents' are ignored);
+it refuses with a ``ValueError``, before any physics, a missing or unknown agent and an action that is not
+an integer in 0..8 (bools and floats included). ``infos[agent]`` holds the agent's ``touches`` (bool per
+landmark) and its ``goal_index`` (``env.goal_space.names[goal_index]`` is the goal's bit string); tensors
+only, so TorchRL's ``PettingZooWrapper`` can carry them.
 """
 
 from __future__ import annotations
@@ -96,13 +99,15 @@ class LandmarksParallelEnv(ParallelEnv):
         if seed is not None:
             self._rng.manual_seed(seed)
         positions, headings = self.world.sample_spawn(1, self._rng)
+        given_h = None
+        if options.get("headings") is not None:
+            headings = given_h = self._per_agent(options["headings"], "headings", (self.n_agents,)).unsqueeze(0)
         if options.get("positions") is not None:
             positions = self._per_agent(options["positions"], "positions", (self.n_agents, 2)).unsqueeze(0)
-            problem = self.world.placement_error(positions)
+        if options.get("positions") is not None or given_h is not None:
+            problem = self.world.placement_error(positions, given_h)
             if problem:
                 raise ValueError(problem)
-        if options.get("headings") is not None:
-            headings = self._per_agent(options["headings"], "headings", (self.n_agents,)).unsqueeze(0)
         if options.get("goals") is not None:
             goals = options["goals"]
             if not isinstance(goals, str) and np.ndim(goals) == 2:  # one multi-hot row per agent, ints or not
@@ -132,14 +137,7 @@ class LandmarksParallelEnv(ParallelEnv):
     def step(self, actions: dict):
         if not self.agents:
             raise RuntimeError("step() called on a finished episode; call reset() first")
-        act = torch.full((1, self.n_agents), NULL_ACTION, dtype=torch.long)
-        for agent, a in actions.items():
-            if agent not in self._index:
-                raise ValueError(f"unknown agent {agent!r}; agents: {self.possible_agents}")
-            a = int(a)
-            if not 0 <= a < N_ACTIONS:
-                raise ValueError(f"action {a} of {agent} is not in Discrete({N_ACTIONS}): allowed 0..{N_ACTIONS - 1}")
-            act[0, self._index[agent]] = a
+        act = self._check_actions(actions)
         live = list(self.agents)
         self._touches = self.world.step(self.episodes.null_finished(act))
         reward, _ = self.episodes.step(self._touches)
@@ -152,6 +150,34 @@ class LandmarksParallelEnv(ParallelEnv):
         observations, infos = self._observations(live), self._infos(live)
         self.agents = [a for a in live if not (terminations[a] or truncated)]
         return observations, rewards, terminations, truncations, infos
+
+    def _check_actions(self, actions: dict) -> torch.Tensor:
+        """``[1, N]`` long actions (the null action for agents not given); ValueError for a bad ``actions``."""
+        if not isinstance(actions, dict):
+            raise ValueError(f"step() takes a dict {{agent: action}}, got {type(actions).__name__}")
+        unknown = [a for a in actions if a not in self._index]
+        if unknown:
+            raise ValueError(f"unknown agent(s) {unknown}; possible agents: {self.possible_agents}")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"no action for live agent(s) {missing}: step() needs one for each of {self.agents}")
+        act = torch.full((1, self.n_agents), NULL_ACTION, dtype=torch.long)
+        for agent, a in actions.items():
+            value = np.asarray(a) if isinstance(a, (int, np.integer, np.ndarray, torch.Tensor)) else None
+            if value is not None and value.shape == () and value.dtype.kind in "iu":
+                if 0 <= value < N_ACTIONS:
+                    act[0, self._index[agent]] = int(value)
+                    continue
+                shown = str(int(value))
+            elif value is None or value.shape == ():
+                shown = repr(a)
+            else:
+                shown = f"{type(a).__name__} of shape {list(value.shape)}"
+            raise ValueError(
+                f"action {shown} of {agent} is not in Discrete({N_ACTIONS}): "
+                f"actions are integers in 0..{N_ACTIONS - 1} (not bools or floats)"
+            )
+        return act
 
     # ------------------------------------------------------------------------------------- read-outs
     def _observations(self, agents: list[str] | None = None) -> dict:

@@ -199,11 +199,31 @@ class LandmarksWorld:
         gaps, overlap_agents = self._gaps_and_overlaps(positions)
         return ~((gaps <= TOUCH_MARGIN).flatten(-2).any(-1) | overlap_agents)
 
-    def placement_error(self, positions: torch.Tensor) -> str:
-        """Why agents cannot be placed by hand at ``positions [R, N, 2]`` ("" when they can).
+    def placement_error(self, positions: torch.Tensor, headings: torch.Tensor | None = None,
+                        world_ids: torch.Tensor | None = None) -> str:
+        """Why agents cannot be placed by hand at ``positions [R, N, 2]`` with ``headings [R, N]`` ("" when they can).
 
-        Agents placed by hand may touch landmarks but not overlap them, each other or the walls.
+        Positions and headings must be finite; agents placed by hand may touch landmarks but not overlap them,
+        each other or the walls. ``world_ids [R]`` names the rows' worlds in the message (default 0..R-1).
         """
+        def world(r: int) -> int:
+            return r if world_ids is None else int(world_ids[r])
+
+        finite = torch.isfinite(positions).all(-1)
+        if not finite.all():
+            r, a = [int(v) for v in (~finite).nonzero()[0]]
+            return (
+                f"agent {a} of world {world(r)} at {positions[r, a].tolist()} has a non-finite position: "
+                f"coordinates must be finite numbers"
+            )
+        if headings is not None:
+            bad = ~torch.isfinite(headings)
+            if bad.any():
+                r, a = [int(v) for v in bad.nonzero()[0]]
+                return (
+                    f"agent {a} of world {world(r)} has a non-finite heading {float(headings[r, a])}: "
+                    f"headings must be finite (radians)"
+                )
         gaps, overlap_agents = self._gaps_and_overlaps(positions)
         inner_lo = WALL_THICKNESS / 2 + AGENT_RADIUS
         inner_hi = self.layout.room_size - WALL_THICKNESS / 2 - AGENT_RADIUS
@@ -211,19 +231,19 @@ class LandmarksWorld:
         if outside.any():
             r, a = [int(v) for v in outside.nonzero()[0]]
             return (
-                f"agent {a} of world {r} at {positions[r, a].tolist()} is outside the room: centres must lie in "
-                f"[{inner_lo}, {inner_hi}] on both axes (room {self.layout.room_size}, walls, radius {AGENT_RADIUS})"
+                f"agent {a} of world {world(r)} at {positions[r, a].tolist()} is outside the room: centres must lie "
+                f"in [{inner_lo}, {inner_hi}] on both axes (room {self.layout.room_size}, walls, radius {AGENT_RADIUS})"
             )
         if (gaps < 0).any():
             r, a, k = [int(v) for v in (gaps < 0).nonzero()[0]]
             return (
-                f"agent {a} of world {r} at {positions[r, a].tolist()} overlaps landmark {k} "
+                f"agent {a} of world {world(r)} at {positions[r, a].tolist()} overlaps landmark {k} "
                 f"{self.layout.landmarks[k].bounds}; agents may touch landmarks but not overlap them"
             )
         if overlap_agents.any():
             r = int(overlap_agents.nonzero()[0, 0])
             return (
-                f"agents of world {r} at {positions[r].tolist()} overlap: centres must be at least "
+                f"agents of world {world(r)} at {positions[r].tolist()} overlap: centres must be at least "
                 f"{2 * AGENT_RADIUS} apart"
             )
         return ""
