@@ -8,6 +8,7 @@ install of the checkout would otherwise answer).
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -24,8 +25,11 @@ TINY = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     dist, target = tmp_path_factory.mktemp("dist"), tmp_path_factory.mktemp("scratch")
+    source = tmp_path_factory.mktemp("source") / "torchrl_decimsap"  # a clean copy: no stale build/ folder
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "outputs", "multirun", "runs", "*.egg-info", "__pycache__", ".pytest_cache"))
     pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
-    subprocess.run(pip + ["wheel", str(ROOT), "--no-deps", "--no-build-isolation", "-w", str(dist)],
+    subprocess.run(pip + ["wheel", str(source), "--no-deps", "--no-build-isolation", "-w", str(dist)],
                    check=True, cwd=dist, timeout=300)
     wheel = next(dist.glob("torchrl_decimsap-*.whl"))
     subprocess.run(pip + ["install", "--no-deps", "--target", str(target), str(wheel)], check=True, cwd=dist,
