@@ -210,3 +210,6 @@ def test_load_policy_gives_back_the_trained_policy(tmp_path):
     state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)["learner"]
     actor_params = [v for k, v in state.items() if "actor_network_params" in k]
     assert actor_params and any(torch.equal(p.detach(), v) for p in policy.parameters() for v in actor_params)
+    from torchrl_decimsap.envs.render import record_episode
+
+    assert record_episode(load_run(tmp_path).env, policy, tmp_path / "episode.gif").stat().st_size > 0
