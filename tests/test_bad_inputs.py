@@ -70,7 +70,7 @@ def run_app(monkeypatch, tmp_path, overrides):
 
 
 @pytest.mark.parametrize("overrides,message", BAD, ids=[" ".join(o) for o, _ in BAD])
-def test_bad_input_fails_before_any_output(monkeypatch, tmp_path, capsys, overrides, message):
+def test_bad_input_fails_before_any_output(monkeypatch, tmp_path, overrides, message):
     with pytest.raises(SystemExit) as info:
         run_app(monkeypatch, tmp_path, overrides)
     assert info.value.code not in (0, None)

@@ -10,6 +10,7 @@ from torchrl_decimsap.envs.layouts import get_layout
 from torchrl_decimsap.envs.render import (
     AGENT_PALETTE,
     FLOOR_COLOR,
+    FrameWindow,
     record_episode,
     render_env,
     render_world,
@@ -128,3 +129,40 @@ def test_record_episode_with_policy_and_max_steps(tmp_path):
     with Image.open(path) as im:
         assert im.n_frames == 4
     assert len(calls) == 3
+
+
+@pytest.fixture
+def agg():
+    """matplotlib's Agg backend, as on a machine without a display (restored afterwards)."""
+    import matplotlib.pyplot as plt
+
+    before = plt.get_backend()
+    plt.switch_backend("agg")
+    yield plt
+    plt.switch_backend(before)
+
+
+def test_frame_window_is_unavailable_without_a_display(agg):
+    assert FrameWindow.available() is False
+
+
+def test_frame_window_shows_frames_and_closes(agg):
+    import warnings
+
+    frames = [np.full((20, 30, 3), v, dtype=np.uint8) for v in (0, 100, 200)]
+    before = set(agg.get_fignums())
+    window = FrameWindow("test", fps=1000)
+    assert not window.is_open
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # Agg: "FigureCanvasAgg is non-interactive, and thus cannot be shown"
+        for frame in frames:
+            window.show(frame)
+            assert window.is_open and np.array_equal(window._image.get_array(), frame)
+        assert len(set(agg.get_fignums()) - before) == 1  # one figure, reused
+        assert window._figure.get_size_inches() * window._figure.dpi == pytest.approx([30, 20])
+        window.close()
+        assert not window.is_open and set(agg.get_fignums()) == before
+        window.show(frames[0])  # opens again after a close (or after the user closed the window)
+        assert window.is_open
+        window.close()
+        window.close()  # twice is fine

@@ -8,24 +8,50 @@ rules (:class:`~torchrl_decimsap.goal_episodes.GoalEpisodes`) as the TorchRL sta
     obs, infos = env.reset(seed=0, options={"goals": ["110", "110"]})
     obs, rewards, terminations, truncations, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
 
+:func:`env` gives the AEC version (``pettingzoo.utils.conversions.parallel_to_aec``). Both pass PettingZoo's
+``parallel_api_test`` / ``api_test``, ``parallel_seed_test`` / ``seed_test`` and ``render_test``
+(``tests/test_pettingzoo.py``).
+
 ``reset`` options: ``"goals"`` (one per agent: index, bit-string name or multi-hot; default uniform draws from
 the goal set), ``"positions"`` (``[[x, y], ...]`` one per agent) and ``"headings"`` (radians, one per agent;
 default uniform); non-finite values, agents outside the room or overlapping a landmark or each other raise
-``ValueError``. An agent leaves ``env.agents`` when its goal is achieved (terminated, its one reward paid)
-but its body stays in the arena as an obstacle; everyone is truncated at the time limit.
+``ValueError``; other options are ignored with a warning. ``reset(seed=s)`` reseeds the env's own generator
+(spawns and goals): the same seed and actions give the same episode. An agent leaves ``env.agents`` when its goal
+is achieved (terminated, its one reward paid) but its body stays in the arena as an obstacle; everyone is
+truncated at the time limit. The dicts ``step`` returns hold the agents that were live before the step.
 
 Actions: ``Discrete(9)``, ``3 * force_index + turn_index`` with indices 0, 1, 2 meaning -1, 0, +1
 (4 = do nothing). ``step`` needs one for every agent in ``env.agents`` (finished agents' are ignored);
 it refuses with a ``ValueError``, before any physics, a missing or unknown agent and an action that is not
-an integer in 0..8 (bools and floats included). ``infos[agent]`` holds the agent's ``touches`` (bool per
-landmark) and its ``goal_index`` (``env.goal_space.names[goal_index]`` is the goal's bit string); tensors
-only, so TorchRL's ``PettingZooWrapper`` can carry them.
+an integer in 0..8 (bools and floats included). After the end (``env.agents == []``) ``step`` moves nothing and
+returns five empty dicts, as PettingZoo's own parallel envs do; before the first ``reset`` it raises
+``RuntimeError``. Each agent has its own space objects (``observation_spaces`` / ``action_spaces``), so seeding
+one agent's space leaves the others'. ``infos[agent]`` holds the agent's ``touches`` (bool per landmark) and its
+``goal_index`` (``env.goal_space.names[goal_index]`` is the goal's bit string); arrays only, so TorchRL's
+``PettingZooWrapper`` can carry them.
+
+Render modes: ``"rgb_array"`` (``render()`` returns the frame, ``[400, 400, 3]`` uint8) and ``"human"``
+(``reset`` and ``step`` show each frame in a matplotlib window at ``metadata["render_fps"]``, ``render()`` returns
+None). ``human`` needs a display and an interactive matplotlib backend; without them (a headless machine, a
+notebook's inline backend) it shows nothing and warns once per env. pygame is not needed.
+
+TorchRL's ``PettingZooWrapper(env, use_mask=True, done_on_any=False,
+group_map=MarlGroupMapType.ALL_IN_ONE_GROUP)`` gives the group ``agents`` with a per-agent ``mask`` (whether
+the agent acts: ``("next", "agents", "mask")`` is False from the step on which it finished, ``("agents",
+"mask")`` from the step after) and a per-agent ``done`` that stays True; its episode ends when every agent is
+done. Its defaults for a parallel env do not fit: ``done_on_any=True`` ends the episode at the first agent's
+goal, and without ``use_mask`` a finished agent is an error. SuperSuit's vector envs need ``supersuit.black_death_v3``
+first (``pettingzoo_env_to_vec_env_v1`` refuses agents that leave), which zeroes a finished agent's observation
+and reward and reports no per-agent end: every agent is done together, one step after the episode's end.
+``concat_vec_envs_v1`` copies the env with cloudpickle, even with ``num_cpus=0``, so it needs the env to pickle
+(a ``human`` window is not pickled).
 """
 
 from __future__ import annotations
 
 import warnings
 
+import gymnasium
 import numpy as np
 import torch
 from gymnasium import spaces
@@ -45,7 +71,7 @@ _OPTIONS = ("goals", "positions", "headings")
 class LandmarksParallelEnv(ParallelEnv):
     """One Cooperative Landmarks world with goal-conditioned agents. See the module docstring."""
 
-    metadata = {"render_modes": ["rgb_array"], "name": "cooperative_landmarks_v0", "render_fps": 20}
+    metadata = {"render_modes": ["human", "rgb_array"], "name": "cooperative_landmarks_v0", "render_fps": 20}
 
     def __init__(
         self,
@@ -59,7 +85,7 @@ class LandmarksParallelEnv(ParallelEnv):
         seed: int | None = None,
     ):
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(f"unknown render_mode {render_mode!r}; allowed: None, 'rgb_array'")
+            raise ValueError(f"unknown render_mode {render_mode!r}; allowed: None, 'human', 'rgb_array'")
         self.layout = get_layout(layout)
         self.goal_space = GoalSpace(self.layout.n_landmarks, beta=beta, goal_set=goal_set)
         self.world = LandmarksWorld(self.layout, 1, n_agents)
@@ -78,17 +104,22 @@ class LandmarksParallelEnv(ParallelEnv):
         size = observation_size(self.layout.n_landmarks, n_agents) + self.episodes.goal_size
         # distances lie in [0, sqrt(2)] (a little below 0 while two agents press into each other), bearings
         # in [-1, 1), goals in {0, 1}
-        self._observation_space = spaces.Box(-1.0, 1.5, shape=(size,), dtype=np.float32)
-        self._action_space = spaces.Discrete(N_ACTIONS)
+        # one space object per agent, as PettingZoo's envs have: seeding one agent's space leaves the others'
+        self.observation_spaces = {
+            a: spaces.Box(-1.0, 1.5, shape=(size,), dtype=np.float32) for a in self.possible_agents
+        }
+        self.action_spaces = {a: spaces.Discrete(N_ACTIONS) for a in self.possible_agents}
         self.state_space = spaces.Box(-np.inf, np.inf, shape=(5 * n_agents,), dtype=np.float32)
         self._steps = 0
+        self._started = False
         self._touches = torch.zeros(1, n_agents, self.layout.n_landmarks, dtype=torch.bool)
+        self._window = None  # render_mode="human": a FrameWindow, or False where no window can be opened
 
     def observation_space(self, agent: str) -> spaces.Box:
-        return self._observation_space
+        return self.observation_spaces[agent]
 
     def action_space(self, agent: str) -> spaces.Discrete:
-        return self._action_space
+        return self.action_spaces[agent]
 
     # ------------------------------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, options: dict | None = None):
@@ -123,8 +154,11 @@ class LandmarksParallelEnv(ParallelEnv):
         self.world.reset(env_ids, positions, headings)
         self.episodes.start(env_ids, goals.unsqueeze(0))
         self._steps = 0
+        self._started = True
         self._touches.zero_()
         self.agents = list(self.possible_agents)
+        if self.render_mode == "human":
+            self.render()
         return self._observations(), self._infos()
 
     def _per_agent(self, value, name: str, shape: tuple) -> torch.Tensor:
@@ -135,9 +169,11 @@ class LandmarksParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------------------------------- step
     def step(self, actions: dict):
-        if not self.agents:
-            raise RuntimeError("step() called on a finished episode; call reset() first")
+        if not self._started:
+            raise RuntimeError("step() called before reset(); call reset() first")
         act = self._check_actions(actions)
+        if not self.agents:  # after the end: nothing moves, nobody is reported (as PettingZoo's own envs do)
+            return {}, {}, {}, {}, {}
         live = list(self.agents)
         self._touches = self.world.step(self.episodes.null_finished(act))
         reward, _ = self.episodes.step(self._touches)
@@ -149,6 +185,8 @@ class LandmarksParallelEnv(ParallelEnv):
         truncations = {a: truncated for a in live}
         observations, infos = self._observations(live), self._infos(live)
         self.agents = [a for a in live if not (terminations[a] or truncated)]
+        if self.render_mode == "human":
+            self.render()
         return observations, rewards, terminations, truncations, infos
 
     def _check_actions(self, actions: dict) -> torch.Tensor:
@@ -200,14 +238,49 @@ class LandmarksParallelEnv(ParallelEnv):
         return torch.cat([w.positions[0], wrap_angle(w.headings[0]).unsqueeze(-1), w.velocities[0]], -1).flatten().float().numpy()
 
     def render(self):
-        if self.render_mode != "rgb_array":
+        """``rgb_array``: the current frame, ``[400, 400, 3]`` uint8. ``human``: shows it in a matplotlib window
+        (also done by ``reset`` and ``step``) and returns None; without a display nothing is shown (one warning).
+        No render mode: a warning, None."""
+        if self.render_mode is None:
+            gymnasium.logger.warn(
+                "You are calling render method without specifying any render mode: "
+                "pass render_mode='rgb_array' or 'human' to parallel_env()."
+            )
             return None
-        from .render import render_world
+        from .render import FrameWindow, render_world
 
-        return render_world(self.layout, self.world.positions[0], self.world.headings[0], touches=self._touches[0])
+        if self.render_mode == "human":
+            if self._window is None:
+                if FrameWindow.available():
+                    self._window = FrameWindow(self.metadata["name"], fps=self.metadata["render_fps"])
+                else:
+                    import matplotlib
+
+                    self._window = False
+                    warnings.warn(
+                        "render_mode='human' needs a display and an interactive matplotlib backend (here: "
+                        f"{matplotlib.get_backend()!r}), so nothing will be shown. Use render_mode='rgb_array' "
+                        "for frames (torchrl_decimsap.envs.render.write_gif makes a GIF of them).",
+                        stacklevel=2,
+                    )
+            if not self._window:
+                return None
+        frame = render_world(self.layout, self.world.positions[0], self.world.headings[0], touches=self._touches[0])
+        if self.render_mode == "rgb_array":
+            return frame
+        self._window.show(frame)
+        return None
 
     def close(self) -> None:
-        pass
+        """Closes the ``human`` window, if one is open."""
+        if self._window:
+            self._window.close()
+        self._window = None
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_window"] = None  # a GUI window does not travel (a copy opens its own)
+        return state
 
 
 def parallel_env(layout: str | Layout = "landmarks3", **kwargs) -> LandmarksParallelEnv:

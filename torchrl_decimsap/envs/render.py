@@ -11,6 +11,10 @@ and purple (150, 0, 200). Agents are circles of radius 16 filled from :data:`AGE
 colour ``n % len(AGENT_PALETTE)``) with a black line along the heading from the centre (starting a quarter
 radius out, so that the centre pixel keeps the agent's colour) to the rim; an agent that touches a landmark gets a
 thin white outline.
+
+:class:`FrameWindow` shows frames one after another in a matplotlib window (the PettingZoo env's
+``render_mode="human"``); it needs a display and an interactive matplotlib backend, see
+:meth:`FrameWindow.available`.
 """
 
 from __future__ import annotations
@@ -136,3 +140,71 @@ def record_episode(
             break
         td = step_mdp(td)
     return write_gif(frames, path, fps)
+
+
+class FrameWindow:
+    """A matplotlib window that shows RGB frames one after another, at most ``fps`` of them a second.
+
+    Meant for a machine with a display: check :meth:`available` first (without a display matplotlib falls back
+    to its non-interactive Agg backend, where nothing can be shown). pyplot is imported only when a window is
+    first used. :meth:`show` opens the window on its first call (and again if it was closed), draws the frame
+    and lets the GUI run for ``1 / fps`` seconds; :meth:`close` closes it.
+    """
+
+    def __init__(self, title: str = "Cooperative Landmarks", fps: float = 20):
+        self.title = title
+        self.fps = float(fps)
+        self._figure = None
+        self._image = None
+
+    @staticmethod
+    def available() -> bool:
+        """Whether matplotlib's backend can open windows here (an interactive one, e.g. TkAgg or QtAgg).
+
+        Importing pyplot settles the backend: without a display that is ``agg``, and this is False. Browser-based
+        (``webagg``) and notebook-inline backends count as unavailable: a notebook should use ``rgb_array``.
+        """
+        import matplotlib
+        import matplotlib.pyplot  # noqa: F401  (settles the backend)
+
+        backend = matplotlib.get_backend().lower()
+        try:
+            from matplotlib.backends import BackendFilter, backend_registry
+
+            interactive = set(backend_registry.list_builtin(BackendFilter.INTERACTIVE))
+        except ImportError:  # matplotlib < 3.9
+            from matplotlib.rcsetup import interactive_bk
+
+            interactive = {b.lower() for b in interactive_bk}
+        return backend in interactive - {"webagg"}
+
+    @property
+    def is_open(self) -> bool:
+        import matplotlib.pyplot as plt
+
+        return self._figure is not None and plt.fignum_exists(self._figure.number)
+
+    def show(self, frame: np.ndarray) -> None:
+        """Draw ``frame`` (``[H, W, 3]`` uint8) in the window, opening it if needed."""
+        import matplotlib.pyplot as plt
+
+        frame = np.asarray(frame, dtype=np.uint8)
+        if not self.is_open:
+            height, width = frame.shape[:2]
+            self._figure = plt.figure(self.title, figsize=(width / 100, height / 100), dpi=100)
+            axes = self._figure.add_axes((0, 0, 1, 1))
+            axes.set_axis_off()
+            self._image = axes.imshow(frame, interpolation="nearest")
+            plt.show(block=False)
+        else:
+            self._image.set_data(frame)
+        self._figure.canvas.draw_idle()
+        self._figure.canvas.flush_events()
+        self._figure.canvas.start_event_loop(1.0 / self.fps)
+
+    def close(self) -> None:
+        if self._figure is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._figure)
+        self._figure = self._image = None
