@@ -89,7 +89,7 @@ def episodes(goal, message, reward):
 def test_matrix_update_rule():
     gs = GoalSpace(3)
     for keep in (False, True):
-        game = GoalCoordinationGame(gs, 2, messages=6, alpha=0.1, keep_unvisited=keep)
+        game = GoalCoordinationGame(gs, 2, messages=6, alpha=0.1, keep_unvisited=keep, schedule="batch")
         game.matrices.fill_(0.5)
         game.update(episodes([[3, 3], [3, 1], [3, 3]], [[2, 2], [2, 2], [2, 2]], [[1, 1], [0, 0.5], [0, 0]]))
         # agent 0, cell [3, 2]: rewards 1, 0, 0 -> mean 1/3
@@ -99,6 +99,28 @@ def test_matrix_update_rule():
         assert game.matrices[1, 1, 2].item() == pytest.approx(0.9 * 0.5 + 0.1 * 0.5)
         # a cell without data decays toward 0, or keeps its value
         assert game.matrices[0, 0, 0].item() == pytest.approx(0.5 if keep else 0.45)
+
+
+def test_split_schedule_partitions_the_episodes_into_groups_every_epoch():
+    """schedule=split: epochs x groups updates, each epoch's groups a partition of the batch's episodes; by hand,
+    one episode rewarded 1 in cell [3, 2] with 1 group x 2 epochs gives 0.5 -> 0.55 -> 0.595."""
+    gs = GoalSpace(3)
+    game = GoalCoordinationGame(gs, 2, messages=6, alpha=0.1, groups=3, epochs=2)
+    seen = []
+    original = game.update_once
+    game.update_once = lambda eps: (seen.append(eps.get("goal_index")[:, 0].tolist()), original(eps))
+    goals = [[g, g] for g in [0, 1, 2, 3, 4, 5, 0]]  # 7 episodes, told apart by their rewards below
+    game.update(episodes(goals, [[1, 1]] * 7, [[r, 0] for r in range(7)]), torch.Generator().manual_seed(0))
+    seen_rewards = []
+    game.update_once = lambda eps: (seen_rewards.append(eps.get("episode_reward")[:, 0].tolist()), original(eps))
+    game.update(episodes(goals, [[1, 1]] * 7, [[r, 0] for r in range(7)]), torch.Generator().manual_seed(0))
+    assert len(seen) == 6 and len(seen_rewards) == 6
+    assert all(sorted(sum(seen_rewards[e * 3:(e + 1) * 3], [])) == list(range(7)) for e in range(2))
+    assert [len(g) for g in seen_rewards[:3]] == [3, 2, 2] and seen_rewards[:3] != seen_rewards[3:]
+    one = GoalCoordinationGame(gs, 2, messages=6, alpha=0.1, groups=1, epochs=2)
+    one.matrices.fill_(0.5)
+    one.update(episodes([[3, 3]], [[2, 2]], [[1, 1]]))
+    assert one.matrices[0, 3, 2].item() == pytest.approx(0.595) and one.matrices[0, 0, 0].item() == pytest.approx(0.405)
 
 
 def test_agreement():
@@ -161,8 +183,9 @@ def test_bad_input():
         make_strategy("aligned", gs, 2, p=1.5)
     with pytest.raises(ValueError, match="target_alignment 0.01 is unreachable.*0.03704"):
         make_strategy("aligned", gs, 2, target_alignment=0.01)
-    with pytest.raises(ValueError, match="exactly one of p"):
-        make_strategy("aligned", gs, 2)
+    with pytest.raises(ValueError, match="p .a probability. or target_alignment, not both"):
+        make_strategy("aligned", gs, 2, p=0.5, target_alignment=0.5)
+    assert make_strategy("aligned", gs, 2).p == pytest.approx(0.54347, abs=2e-5)  # neither: 50 %-aligned
     with pytest.raises(ValueError, match="messages \\(M\\) must be an integer >= 1, got 0"):
         make_strategy("gcg", gs, 2, messages=0)
     with pytest.raises(ValueError, match="temperature \\(T\\) must be > 0"):

@@ -85,20 +85,6 @@ def test_state_dict_round_trip():
     assert torch.equal(gen_a.goal_index, gen_b.goal_index) and torch.equal(gen_a.message, gen_b.message)
 
 
-def test_evaluation_hands_everyone_the_goal_and_freezes_learning():
-    env = make("gcg", num_envs=4, max_steps=5)
-    coord = env.transform[0]
-    coord.strategy.matrices.fill_(1.0)  # random actions earn nothing, so an update decays the matrices
-    matrices = coord.strategy.matrices.clone()
-    coord.evaluate("101")
-    batch = env.rollout(30, break_when_any_done=False)
-    assert (batch["agents", "goal_index"] == 4).all() and (batch["agents", "message"] == -1).all()
-    assert coord.update(batch) == {} and torch.equal(coord.strategy.matrices, matrices)
-    coord.stop_evaluation()
-    coord.update(batch)
-    assert not torch.equal(coord.strategy.matrices, matrices)
-
-
 def test_collector_batches_count_cut_episodes_when_they_finish():
     env = make("independent", num_envs=4, max_steps=7)
     collector = Collector(env, policy=None, frames_per_batch=4 * 5, total_frames=4 * 5 * 7)
@@ -110,16 +96,20 @@ def test_collector_batches_count_cut_episodes_when_they_finish():
     assert counted == 4 * 5  # 35 steps per world, one episode every 7
 
 
-def test_minibatch_schedule_updates_only_through_update_game():
-    env = make("gcg", num_envs=8, max_steps=5, schedule="minibatch")
+def test_the_games_schedule_runs_from_the_coordinator_alone():
+    """The default split schedule: coordinator.update(batch), no learner, makes epochs x groups updates."""
+    env = make("gcg", num_envs=8, max_steps=5)
     coord = env.transform[0]
-    coord.strategy.matrices.fill_(1.0)  # random actions earn nothing, so an update decays the matrices
+    assert coord.strategy.schedule == "split" and (coord.strategy.groups, coord.strategy.epochs) == (4, 4)
+    calls = []
+    original = coord.strategy.update_once
+    coord.strategy.update_once = lambda eps: (calls.append(eps.batch_size[0]), original(eps))
+    coord.strategy.matrices.fill_(1.0)  # random actions earn nothing, so every update decays the matrices
     batch = rollout(env, 20)
     coord.update(batch)
-    assert (coord.strategy.matrices == 1.0).all()
-    for mb in batch.reshape(-1).split(40):
-        coord.update_game(mb)
-    assert (coord.strategy.matrices < 1.0).all()
+    finished = int(batch["next", "done"].sum())
+    assert len(calls) == 16 and sum(calls) == 4 * finished
+    assert (coord.strategy.matrices < 0.9**15).all()
 
 
 def test_coordinator_shape_mismatch():

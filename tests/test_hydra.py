@@ -103,7 +103,7 @@ def test_wrong_type_fails_at_composition():
 
 @pytest.mark.parametrize(
     "group,text",
-    [("coordinator", "defaults:\n  - base_coordinator\n  - _self_\n\nmesages: 30\n"),
+    [("coordinator", "defaults:\n  - base_gcg\n  - _self_\n\nmesages: 30\n"),
      ("env", "layout: landmarks3\nmesages: 30\n")],  # env yamls have no defaults list: typed by base_config
 )
 def test_misspelt_key_in_a_yaml_fails(tmp_path, group, text):

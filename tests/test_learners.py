@@ -83,21 +83,3 @@ def test_gru_state_is_carried_and_reset():
         gru.bias_ih.copy_(cell.b_ih[1]); gru.bias_hh.copy_(cell.b_hh[1])
     h = torch.randn(3, 2, 8)
     assert torch.allclose(cell(x, h)[:, 1], gru(x[:, 1], h[:, 1]), atol=1e-6)
-
-
-def test_learner_calls_the_game_once_per_minibatch():
-    env = goal_env(LandmarksEnv("landmarks3", num_envs=4, max_steps=20, seed=0), "gcg", seed=0, schedule="minibatch")
-    actor, critic = make_actor(19, 2, hidden=16), make_critic("ippo", 19, 2, 3, hidden=16)
-    learner = PPOLearner(AlgorithmConfig(epochs=3, minibatch_size=16, frames_per_batch=64), actor, critic)
-    with torch.no_grad():
-        batch = env.rollout(16, actor, break_when_any_done=False)
-
-    class Counting:
-        calls = 0
-
-        def update_game(self, minibatch):
-            Counting.calls += 1
-            assert minibatch.batch_size == (16,)
-
-    out = learner.learn(batch, Counting())
-    assert Counting.calls == out["ppo/minibatches"] == 3 * (64 // 16)

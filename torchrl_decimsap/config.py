@@ -5,8 +5,8 @@ composition; :func:`validate` checks the values before any work is done or any f
 usable without Hydra::
 
     from torchrl_decimsap.config import TrainConfig
-    cfg = TrainConfig(beta=4.0)
-    cfg.coordinator.strategy = "gcg"
+    from torchrl_decimsap.coordination import IndependentConfig
+    cfg = TrainConfig(beta=4.0, coordinator=IndependentConfig())
 
 Validation is one generic mechanism (:mod:`torchrl_decimsap.validation`): every field declares what it allows
 with :func:`~torchrl_decimsap.validation.setting` (a range, a set of choices, whether ``None`` is allowed), and a
@@ -18,8 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .coordination import STRATEGIES
-from .coordination.game import SCHEDULES
+from .coordination import GcgConfig, StrategyConfig, strategy_config_class
 from .envs.layouts import LAYOUTS
 from .goals import GOAL_SETS
 from .samplers import SAMPLERS
@@ -43,33 +42,6 @@ class EnvConfig:
     max_steps: int | None = setting(None, ge=1, optional="the layout's time limit")
     num_envs: int = setting(128, ge=1)
     goal_set: str = setting("all", choices=GOAL_SETS)
-
-
-@dataclass
-class CoordinatorConfig:
-    strategy: str = setting("gcg", choices=lambda: STRATEGIES)
-    p: float | None = setting(None, ge=0.0, le=1.0, optional="aligned: use target_alignment")
-    target_alignment: float | None = setting(None, gt=0.0, le=1.0,
-                                             optional="aligned: 0.5, or p when p is given")
-    messages: int = setting(30, ge=1)
-    temperature: float = setting(1 / 30, gt=0.0)
-    alpha: float = setting(0.1, gt=0.0, le=1.0)
-    keep_unvisited: bool = False
-    schedule: str = setting("minibatch", choices=SCHEDULES)  # reproduces the paper (docs/RESULTS.md)
-
-    def strategy_kwargs(self) -> dict:
-        """The keyword arguments of this strategy's constructor (the others' fields are not passed)."""
-        if self.strategy == "aligned":
-            return {"p": self.p, "target_alignment": self.target_alignment}
-        if self.strategy == "gcg":
-            return {"messages": self.messages, "temperature": self.temperature, "alpha": self.alpha,
-                    "keep_unvisited": self.keep_unvisited, "schedule": self.schedule}
-        return {}
-
-    def check(self, prefix: str) -> None:
-        if self.p is not None and self.target_alignment is not None:
-            raise ConfigError(f"{prefix}p={self.p} and {prefix}target_alignment={self.target_alignment} are both "
-                              f"set; aligned takes one of them (or neither: target_alignment 0.5)")
 
 
 @dataclass
@@ -128,7 +100,9 @@ class LoggerConfig:
 @dataclass
 class TrainConfig:
     env: EnvConfig = field(default_factory=EnvConfig)
-    coordinator: CoordinatorConfig = field(default_factory=CoordinatorConfig)
+    coordinator: StrategyConfig = field(default_factory=GcgConfig)
+    """The strategy's own config (``coordinator=<name>``): :class:`~torchrl_decimsap.coordination.GcgConfig`,
+    ``AlignedConfig``, ... Set another strategy by replacing it (``cfg.coordinator = IndependentConfig()``)."""
     algorithm: AlgorithmConfig = field(default_factory=AlgorithmConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
@@ -166,13 +140,20 @@ class TrainConfig:
 
 def _check_pieces(cfg: TrainConfig) -> None:
     """Build the pure pieces (goal space, strategy, sampler; no env) so that their own checks run now."""
-    from .coordination import make_strategy
     from .envs.layouts import get_layout
     from .goals import GoalSpace
     from .samplers import make_sampler
     try:
+        expected = strategy_config_class(cfg.coordinator.strategy)
+    except ValueError as error:
+        raise ConfigError(f"coordinator.strategy={cfg.coordinator.strategy!r}: {error}") from None
+    if type(cfg.coordinator) is not expected:
+        raise ConfigError(f"coordinator.strategy={cfg.coordinator.strategy!r} but the coordinator config is a "
+                          f"{type(cfg.coordinator).__name__}; choose the strategy with coordinator=<name> (in Python: "
+                          f"cfg.coordinator = {expected.__name__}())")
+    try:
         goal_space = GoalSpace(len(get_layout(cfg.env.layout).landmarks), beta=cfg.beta, goal_set=cfg.env.goal_set)
-        make_strategy(cfg.coordinator.strategy, goal_space, cfg.env.n_agents, **cfg.coordinator.strategy_kwargs())
+        cfg.coordinator.build(goal_space, cfg.env.n_agents, learner=cfg.algorithm)
         make_sampler(cfg.sampler.name, cfg.env.n_agents, goal_space.n_goals, **cfg.sampler.kwargs())
     except ValueError as error:
         raise ConfigError(f"{error} (coordinator={cfg.coordinator.strategy}, env.layout={cfg.env.layout}, "
@@ -186,5 +167,5 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     return cfg
 
 
-__all__ = ["AlgorithmConfig", "ConfigError", "CoordinatorConfig", "EnvConfig", "LoggerConfig", "ModelConfig",
+__all__ = ["AlgorithmConfig", "ConfigError", "EnvConfig", "LoggerConfig", "ModelConfig",
            "SamplerConfig", "TrainConfig", "validate"]

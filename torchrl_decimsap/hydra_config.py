@@ -24,11 +24,11 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 from hydra.core.config_store import ConfigStore
 from hydra.core.global_hydra import GlobalHydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
+from .coordination import STRATEGY_CONFIGS, StrategyConfig, strategy_config_class
 from .config import (
     AlgorithmConfig,
-    CoordinatorConfig,
     EnvConfig,
     LoggerConfig,
     ModelConfig,
@@ -43,21 +43,58 @@ CONF_DIR = Path(__file__).resolve().parent / "conf"
 
 GROUP_SCHEMAS: dict[str, type] = {
     "env": EnvConfig,
-    "coordinator": CoordinatorConfig,
     "algorithm": AlgorithmConfig,
     "model": ModelConfig,
     "sampler": SamplerConfig,
     "logger": LoggerConfig,
 }
-"""Config group -> the dataclass that types it (stored as ``<group>/base_<group>``)."""
+"""Config group -> the dataclass that types it (stored as ``<group>/base_<group>``). The ``coordinator`` group
+holds one dataclass per strategy instead (``coordinator/base_<name>``, from ``STRATEGY_CONFIGS``)."""
+BUILT_IN = ("independent", "aligned", "centralized", "both_goals", "gcg")
+"""Strategies with a yaml of their own in ``conf/coordinator/``."""
 
 
 def register_configs() -> None:
-    """Store the schemas in Hydra's ConfigStore (idempotent; done on import of this module)."""
+    """Store the schemas in Hydra's ConfigStore (idempotent; done on import of this module and by
+    :func:`~torchrl_decimsap.coordination.register_strategy`).
+
+    The root's ``coordinator`` node holds the base :class:`StrategyConfig`, so that the chosen strategy's
+    config (a subclass) merges onto it and a key of another strategy fails at composition.
+    """
     cs = ConfigStore.instance()
-    cs.store(name="base_config", node=TrainConfig)
+    cs.store(name="base_config", node=TrainConfig(coordinator=StrategyConfig()))
     for group, schema in GROUP_SCHEMAS.items():
         cs.store(group=group, name=f"base_{group}", node=schema)
+    for name, schema in STRATEGY_CONFIGS.items():
+        cs.store(group="coordinator", name=f"base_{name}", node=schema)
+        if name not in BUILT_IN:  # a registered strategy without a yaml: coordinator=<name> picks its defaults
+            cs.store(group="coordinator", name=name, node=schema)
+
+
+LEGACY_COORDINATOR = {"p", "target_alignment", "messages", "temperature", "alpha", "keep_unvisited", "schedule"}
+"""Keys of the single coordinator config of earlier versions; configs saved then are still read."""
+
+
+def typed(cfg) -> DictConfig:
+    """``cfg`` (a mapping) merged onto the :class:`TrainConfig` schema whose coordinator node is the config class
+    of ``cfg``'s ``coordinator.strategy``."""
+    cfg = OmegaConf.create(cfg) if not isinstance(cfg, DictConfig) else cfg
+    name = OmegaConf.select(cfg, "coordinator.strategy", default="gcg")
+    schema = strategy_config_class(name)
+    coordinator = OmegaConf.select(cfg, "coordinator")
+    if coordinator is not None and OmegaConf.get_type(coordinator) is not schema:  # a plain (saved) mapping
+        known = {f.name for f in fields(schema)}
+        plain = OmegaConf.to_container(coordinator, resolve=False)
+        dropped = {k for k in plain if k not in known and k in LEGACY_COORDINATOR}
+        plain = {k: v for k, v in plain.items() if k not in dropped}
+        if plain.get("schedule") == "minibatch":  # the learner-driven schedule of earlier versions
+            plain["schedule"] = "split"
+        cfg = OmegaConf.merge(cfg, {})  # a copy
+        with open_dict(cfg):
+            cfg.coordinator = plain
+    base = OmegaConf.merge(OmegaConf.structured(TrainConfig(coordinator=StrategyConfig())),
+                           {"coordinator": OmegaConf.structured(schema)})
+    return OmegaConf.merge(base, cfg)
 
 
 register_configs()
@@ -73,7 +110,7 @@ def to_train_config(cfg: DictConfig) -> TrainConfig:
         raise ConfigError(f"unknown config key(s) {extra}: they belong to no config section; the sections and root "
                           f"keys are {sorted(f.name for f in fields(TrainConfig))} (see --cfg job for the whole config)")
     if OmegaConf.get_type(cfg) is not TrainConfig:
-        cfg = OmegaConf.merge(OmegaConf.structured(TrainConfig), cfg)
+        cfg = typed(cfg)
     train_cfg = OmegaConf.to_object(cfg)
     assert isinstance(train_cfg, TrainConfig), type(train_cfg)
     return validate(train_cfg)
@@ -106,12 +143,13 @@ def compose_config(
 def load_config(path: str | Path) -> TrainConfig:
     """A saved composed config back as a validated :class:`TrainConfig` (for resume and notebooks).
 
-    ``path`` is a yaml file, or a run directory holding ``.hydra/config.yaml`` or ``config.yaml``. The file is
-    merged onto the :class:`TrainConfig` schema, so keys it lacks take their defaults and unknown keys fail.
+    ``path`` is a yaml file, or a run directory holding ``config.yaml`` (the run's own) or ``.hydra/config.yaml``.
+    The file is merged onto the :class:`TrainConfig` schema (with its strategy's config), so keys it lacks take
+    their defaults and unknown keys fail.
     """
     path = Path(path)
     if path.is_dir():
-        candidates = (path / ".hydra" / "config.yaml", path / "config.yaml")
+        candidates = (path / "config.yaml", path / ".hydra" / "config.yaml")
         found = next((c for c in candidates if c.is_file()), None)
         if found is None:
             raise FileNotFoundError(f"no config.yaml or .hydra/config.yaml in {path}")
@@ -119,7 +157,7 @@ def load_config(path: str | Path) -> TrainConfig:
     loaded = OmegaConf.load(path)
     if not isinstance(loaded, DictConfig):
         raise ValueError(f"{path} does not hold a mapping")
-    return to_train_config(OmegaConf.merge(OmegaConf.structured(TrainConfig), loaded))
+    return to_train_config(typed(loaded))
 
 
 __all__ = ["CONF_DIR", "GROUP_SCHEMAS", "compose_config", "load_config", "register_configs", "to_train_config"]

@@ -79,6 +79,14 @@ def check_fields(section, prefix: str = "") -> None:
         check(prefix)
 
 
+def _object_type(node):
+    """The dataclass a typed DictConfig node holds (e.g. the chosen strategy's config), or None."""
+    from omegaconf import DictConfig, OmegaConf
+
+    kind = OmegaConf.get_type(node) if isinstance(node, DictConfig) else None
+    return kind if kind is not None and is_dataclass(kind) else None
+
+
 def unknown_keys(node, schema, prefix: str = "") -> list[str]:
     """Keys of the mapping ``node`` (a DictConfig or dict) that the dataclass ``schema`` does not have."""
     known = {f.name: f for f in fields(schema)}
@@ -88,8 +96,8 @@ def unknown_keys(node, schema, prefix: str = "") -> list[str]:
             bad.append(f"{prefix}{key}")
             continue
         sub = known[key]
-        sub_type = sub.default_factory if sub.default_factory is not MISSING else None
         child = node[key]
+        sub_type = _object_type(child) or (sub.default_factory if sub.default_factory is not MISSING else None)
         if sub_type is not None and is_dataclass(sub_type) and hasattr(child, "keys"):
             bad += unknown_keys(child, sub_type, f"{prefix}{key}.")
     return bad

@@ -3,21 +3,18 @@
     python -m torchrl_decimsap.analysis.report multirun/2026-12-12/10-00-00 [--out report.md] [--where beta=4]
 
 Runs are the complete run directories (with ``summary.json``) found under the given folders. A run's method is
-named by the config fields that differ between the runs found (seed aside), e.g. ``coordinator=gcg`` or
-``beta=4.0``. The report holds a table of final numbers per method (evaluation normalised reward as IQM with a
+named by the config keys that differ between the runs found (seed aside; :mod:`.runs`), e.g. ``coordinator=gcg``,
+``beta=4.0`` or ``coordinator.alpha=0.05``. The report holds a table of final numbers per method (evaluation normalised reward as IQM with a
 95 % stratified-bootstrap CI and mean +- std over seeds, training alignment, specialization, env steps and wall
 time), the evaluation and training curves per method, specialization per method, the co-evolution of alignment
-and reward per cooperative goal (gcg and independent), and the gcg matrices early / middle / end. ``--where
+and reward per cooperative goal (gcg and independent), and the gcg matrices early / middle / end for every seed (``--matrix-seeds`` picks some). ``--where
 FIELD=VALUE`` keeps only the matching runs (e.g. one beta of a sweep over schedules and betas).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import re
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -25,113 +22,13 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import torch  # noqa: E402
 
-from ..training.logging import read_metrics  # noqa: E402
+from .runs import FIELDS, Run, _get, _goal_names, _mean_last, _nan_stats, _snapshots, at_fraction, by_method, final, load_runs, parse_where  # noqa: E402,F401
 from .plots import plot_matrices  # noqa: E402
 from .statistics import interval_estimates  # noqa: E402
 
-FIELDS = {  # what may tell methods apart, and how to read it from a composed config
-    "coordinator": ("coordinator", "strategy"), "algorithm": ("algorithm", "name"), "model": ("model", "name"),
-    "sampler": ("sampler", "name"), "env": ("env", "layout"), "goal_set": ("env", "goal_set"),
-    "beta": ("beta",), "messages": ("coordinator", "messages"),
-    "schedule": ("coordinator", "schedule"), "keep_unvisited": ("coordinator", "keep_unvisited"),
-}
 CURVES = (("eval/reward_normalized", "evaluation normalised reward"), ("train/alignment", "training alignment"),
           ("train/reward_normalized", "training normalised reward"), ("eval/episode_length", "evaluation episode length"))
-
-
-@dataclass
-class Run:
-    path: Path
-    config: dict
-    rows: list[dict]
-    summary: dict
-    method: str = ""
-
-
-def _get(config: dict, path: tuple):
-    for key in path:
-        config = config.get(key, {}) if isinstance(config, dict) else {}
-    return config if not isinstance(config, dict) else None
-
-
-def _natural(path: Path) -> list:
-    """Sort key that puts ``2_gcg_s2`` before ``10_gcg_s1`` (Hydra's job numbers)."""
-    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", str(path))]
-
-
-def parse_where(where: list[str] | None) -> dict[str, str]:
-    """``["beta=4.0", "coordinator=gcg"]`` -> ``{"beta": "4.0", "coordinator": "gcg"}``, checked against FIELDS."""
-    out = {}
-    for item in where or []:
-        field, sep, value = item.partition("=")
-        if not sep or field not in FIELDS:
-            raise ValueError(f"--where {item!r}: expected FIELD=VALUE with FIELD one of {sorted(FIELDS)}")
-        out[field] = value
-    return out
-
-
-def _matches(config: dict, where: dict[str, str]) -> bool:
-    def same(a, b: str) -> bool:
-        try:
-            return float(a) == float(b)
-        except (TypeError, ValueError):
-            return str(a).lower() == b.lower()
-    return all(same(_get(config, FIELDS[f]), v) for f, v in where.items())
-
-
-def load_runs(*roots: str | Path, where: list[str] | None = None) -> list[Run]:
-    """Every complete run under ``roots`` (those whose config matches every ``FIELD=VALUE`` of ``where``), each
-    named by the fields that vary between them."""
-    import yaml
-
-    conditions = parse_where(where)
-    runs = []
-    for root in roots:
-        for summary in sorted(Path(root).glob("**/summary.json"), key=_natural):
-            path = summary.parent
-            config = yaml.safe_load((path / "config.yaml").read_text())
-            if _matches(config, conditions):
-                runs.append(Run(path, config, read_metrics(path), json.loads(summary.read_text())))
-    if not runs:
-        raise FileNotFoundError(f"no complete run (a folder with summary.json) under {[str(r) for r in roots]}"
-                                + (f" matching {where}" if where else ""))
-    varying = [f for f, p in FIELDS.items() if len({str(_get(r.config, p)) for r in runs}) > 1]
-    for r in runs:
-        r.method = ", ".join(f"{f}={_get(r.config, FIELDS[f])}" for f in varying) or str(
-            _get(r.config, FIELDS["coordinator"]))
-    return runs
-
-
-def by_method(runs: list[Run]) -> dict[str, list[Run]]:
-    out: dict[str, list[Run]] = {}
-    for r in runs:
-        out.setdefault(r.method, []).append(r)
-    return out
-
-
-def final(run: Run, key: str) -> float:
-    values = [r[key] for r in run.rows if r.get(key) is not None]
-    return float(values[-1]) if values else float("nan")
-
-
-def _nan_stats(values: list[float]) -> tuple[float, float]:
-    """Mean and std over the non-NaN values (NaN, NaN when there are none)."""
-    v = np.array([x for x in values if x == x])
-    return (float(v.mean()), float(v.std())) if v.size else (float("nan"), float("nan"))
-
-
-def _mean_last(run: Run, key: str, n: int = 20) -> float:
-    values = [r[key] for r in run.rows if r.get(key) is not None]
-    return float(np.mean(values[-n:])) if values else float("nan")
-
-
-def at_fraction(run: Run, key: str, fraction: float, n: int = 10) -> float:
-    """Mean of ``key`` over the last ``n`` rows logged up to ``fraction`` of the run's env steps (NaN if none)."""
-    limit = fraction * run.rows[-1]["frames"]
-    values = [r[key] for r in run.rows if r["frames"] <= limit + 1 and r.get(key) is not None and r[key] == r[key]]
-    return float(np.mean(values[-n:])) if values else float("nan")
 
 
 OVER_TIME = (0.25, 0.5, 0.75, 1.0)
@@ -229,9 +126,9 @@ def plot_specialization(groups: dict[str, list[Run]], path: Path) -> Path:
 
 
 def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: int = 2000,
-                 where: list[str] | None = None) -> Path:
+                 where: list[str] | None = None, matrix_seeds: list[int] | None = None) -> Path:
     """The markdown report (and its figures beside it); returns its path. ``where`` keeps only the runs whose
-    config matches each ``FIELD=VALUE`` (FIELD one of :data:`FIELDS`)."""
+    config matches each ``FIELD=VALUE``; ``matrix_seeds`` limits the game's matrix figures to these seeds."""
     runs = load_runs(*roots, where=where)
     groups = by_method(runs)
     out = Path(out)
@@ -267,24 +164,19 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
         if f is not None:
             lines.append(f"![co-evolution {m}]({figures.name}/{f.name})")
     lines.append("")
-    gcg = [r for r in runs if _get(r.config, FIELDS["coordinator"]) == "gcg" and (r.path / "gcg_matrices.pt").exists()]
-    if gcg:
-        record = torch.load(gcg[0].path / "gcg_matrices.pt", weights_only=False)
-        k = len(record["matrices"])
+    for r in runs:  # the game's matrices early / middle / end, for every seed (or the chosen ones)
+        record = _snapshots(r)
+        if record is None or (matrix_seeds is not None and r.config.get("seed") not in matrix_seeds):
+            continue
+        k, slug = len(record["snapshots"]), "".join(c if c.isalnum() else "_" for c in r.path.name).strip("_")
+        lines.append(f"{r.method}, seed {r.config.get('seed')} ({r.path.name}):")
         for label, i in (("early", 0), ("middle", k // 2), ("end", k - 1)):
-            f = plot_matrices(record["matrices"][i], names, figures / f"gcg_matrices_{label}.png",
-                              f"{gcg[0].method}: {label} ({record['frames'][i]:,} env steps)")
+            f = plot_matrices(record["snapshots"][i], names, figures / f"gcg_matrices_{slug}_{label}.png",
+                              f"{r.method}, seed {r.config.get('seed')}: {label} ({record['frames'][i]:,} env steps)")
             lines.append(f"![gcg {label}]({figures.name}/{f.name})")
+        lines.append("")
     out.write_text("\n".join(lines) + "\n")
     return out
-
-
-def _goal_names(run: Run) -> list[str]:
-    from ..envs.layouts import get_layout
-    from ..goals import GoalSpace
-
-    env = run.config["env"]
-    return GoalSpace(get_layout(env["layout"]).n_landmarks, goal_set=env["goal_set"]).names
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -294,13 +186,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", default=None, help="the report's path (default: <first root>/report.md)")
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
     parser.add_argument("--where", nargs="*", default=None, metavar="FIELD=VALUE",
-                        help=f"keep only the runs whose config matches, FIELD one of {sorted(FIELDS)}")
+                        help=f"keep only the runs whose config matches, FIELD one of {sorted(FIELDS)} or any "
+                             f"config key by its dotted path (coordinator.alpha)")
+    parser.add_argument("--matrix-seeds", nargs="*", type=int, default=None, metavar="SEED",
+                        help="draw the game's matrices for these seeds only (default: every seed)")
     args = parser.parse_args(argv)
     try:
         parse_where(args.where)  # a bad filter fails before any file is read
     except ValueError as e:
         parser.error(str(e))
-    out = write_report(args.roots, args.out or Path(args.roots[0]) / "report.md", args.reps, args.where)
+    out = write_report(args.roots, args.out or Path(args.roots[0]) / "report.md", args.reps, args.where,
+                       args.matrix_seeds)
     print(f"report: {out}")
 
 

@@ -1,17 +1,26 @@
 """Goal coordination (SPEC.md section 4): strategies that hand out goals before each episode.
 
-Strategies are plug-ins of :class:`~torchrl_decimsap.transforms.GoalCoordinator`; add one with
-:func:`register_strategy` (a subclass of :class:`CoordinationStrategy`).
+Strategies are plug-ins of :class:`~torchrl_decimsap.transforms.GoalCoordinator`. Each has a typed config
+(:class:`StrategyConfig`, ``coordinator=<name>`` in the app) that builds it. Add one with
+:func:`register_strategy`, or name its config class by import path (``coordinator.strategy=pkg.mod:MyConfig``)
+so that any process can rebuild it; README "Extending" has the recipe.
 """
 
-from .game import GoalCoordinationGame
+import importlib
+
+from .game import GcgConfig, GoalCoordinationGame
 from .strategies import (
     Aligned,
+    AlignedConfig,
     Assignment,
     BothGoals,
+    BothGoalsConfig,
     Centralized,
+    CentralizedConfig,
     CoordinationStrategy,
     Independent,
+    IndependentConfig,
+    StrategyConfig,
     alignment_for_p,
     p_for_alignment,
 )
@@ -23,13 +32,45 @@ STRATEGIES: dict[str, type[CoordinationStrategy]] = {
     "both_goals": BothGoals,
     "gcg": GoalCoordinationGame,
 }
+STRATEGY_CONFIGS: dict[str, type[StrategyConfig]] = {
+    "independent": IndependentConfig,
+    "aligned": AlignedConfig,
+    "centralized": CentralizedConfig,
+    "both_goals": BothGoalsConfig,
+    "gcg": GcgConfig,
+}
 
 
-def register_strategy(name: str, cls: type[CoordinationStrategy]) -> None:
-    """Make a strategy available by name to :meth:`GoalCoordinator.make` and the configs."""
+def register_strategy(name: str, cls: type[CoordinationStrategy], config: type[StrategyConfig] | None = None) -> None:
+    """Make a strategy available by name to :meth:`GoalCoordinator.make` (and, with its ``config`` class, to the
+    configs: ``coordinator=<name>`` once :func:`torchrl_decimsap.hydra_config.register_configs` runs)."""
     if not (isinstance(cls, type) and issubclass(cls, CoordinationStrategy)):
         raise TypeError(f"a strategy must subclass CoordinationStrategy, got {cls!r}")
+    if config is not None and not (isinstance(config, type) and issubclass(config, StrategyConfig)):
+        raise TypeError(f"a strategy config must subclass StrategyConfig, got {config!r}")
     STRATEGIES[name] = cls
+    if config is not None:
+        STRATEGY_CONFIGS[name] = config
+        from ..hydra_config import register_configs
+
+        register_configs()
+
+
+def strategy_config_class(name: str) -> type[StrategyConfig]:
+    """The config class of a registered strategy name, or of an import path ``"package.module:ConfigClass"``."""
+    if name in STRATEGY_CONFIGS:
+        return STRATEGY_CONFIGS[name]
+    if ":" in name:
+        module, _, attr = name.partition(":")
+        try:
+            cls = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as error:
+            raise ValueError(f"coordinator.strategy={name!r}: cannot import {attr!r} from {module!r} ({error})") from None
+        if not (isinstance(cls, type) and issubclass(cls, StrategyConfig)):
+            raise ValueError(f"coordinator.strategy={name!r} is not a StrategyConfig subclass")
+        return cls
+    raise ValueError(f"unknown coordination strategy {name!r}; allowed: {sorted(STRATEGY_CONFIGS)} or an import "
+                     f"path 'package.module:ConfigClass' of a StrategyConfig")
 
 
 def make_strategy(name: str, goal_space, n_agents: int, **kwargs) -> CoordinationStrategy:
@@ -40,16 +81,8 @@ def make_strategy(name: str, goal_space, n_agents: int, **kwargs) -> Coordinatio
 
 
 __all__ = [
-    "Aligned",
-    "Assignment",
-    "BothGoals",
-    "Centralized",
-    "CoordinationStrategy",
-    "GoalCoordinationGame",
-    "Independent",
-    "STRATEGIES",
-    "alignment_for_p",
-    "make_strategy",
-    "p_for_alignment",
-    "register_strategy",
+    "Aligned", "AlignedConfig", "Assignment", "BothGoals", "BothGoalsConfig", "Centralized", "CentralizedConfig",
+    "CoordinationStrategy", "GcgConfig", "GoalCoordinationGame", "Independent", "IndependentConfig", "STRATEGIES",
+    "STRATEGY_CONFIGS", "StrategyConfig", "alignment_for_p", "make_strategy", "p_for_alignment",
+    "register_strategy", "strategy_config_class",
 ]

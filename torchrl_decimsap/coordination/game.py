@@ -5,12 +5,15 @@ is drawn uniformly; it draws its goal ``g_l`` from its own goal sampler and a me
 ``m ~ softmax(C_l[g_l, :] / T)``; every follower f draws its goal ``g_f ~ softmax(C_f[:, m] / T)`` from its
 **own** matrix (Algorithm 1 writes ``C_l`` there: a typo). The policies never see the message.
 
-Learning, from the agents' own rewards only: over the training episodes that finished in a collected batch, each
-agent sums its episode reward per cell ``[its goal, the message]`` and counts the episodes per cell, then
+Learning, from the agents' own rewards only: over a group of finished training episodes, each agent sums its
+episode reward per cell ``[its goal, the message]`` and counts the episodes per cell, then
 ``C_n <- (1 - alpha) C_n + alpha * sum / count`` for every cell, where a cell without data reads 0 and so
-decays toward 0 (the authors' reading of 0/0). Options: ``keep_unvisited=True`` leaves cells without data
-unchanged; ``schedule="minibatch"`` is the authors' schedule, one such update per PPO minibatch (the learner
-calls :meth:`GoalCoordinator.update_game` for it) instead of one per batch.
+decays toward 0 (the authors' reading of 0/0); ``keep_unvisited=True`` leaves cells without data unchanged.
+Schedules (SPEC 9), both run by :meth:`update` from a batch's finished episodes alone, without a learner:
+``"split"`` (the default: it reproduces the paper, docs/RESULTS.md) draws the episodes into ``groups`` random
+groups, ``epochs`` times, one update per group, which is what the authors' per-PPO-minibatch update did (the
+training app sets ``groups`` and ``epochs`` to the learner's minibatches per epoch and epochs); ``"batch"`` is
+one update per batch, as the paper's Algorithm 1 is written.
 
 With M smaller than the number of goals some goals cannot get a message of their own and the game can
 deadlock below full alignment (SPEC 8: M = 21 with 21 goals already does).
@@ -19,15 +22,17 @@ deadlock below full alignment (SPEC 8: M = 21 with 21 goals already does).
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
 
 from ..goals import GoalSpace
 from ..samplers import GoalSampler
-from .strategies import Assignment, CoordinationStrategy
+from ..validation import setting
+from .strategies import Assignment, CoordinationStrategy, StrategyConfig
 
-SCHEDULES = ("batch", "minibatch")
+SCHEDULES = ("split", "batch")
 
 
 class GoalCoordinationGame(CoordinationStrategy):
@@ -38,8 +43,11 @@ class GoalCoordinationGame(CoordinationStrategy):
         messages: M, the number of messages (default 30).
         temperature: T of the softmaxes (default 1/30).
         alpha: step size of the matrix update, in (0, 1] (default 0.1).
-        keep_unvisited: keep the value of cells without data in a batch instead of decaying them.
-        schedule: ``"batch"`` (one update per collected batch, the paper) or ``"minibatch"`` (the authors' code).
+        keep_unvisited: keep the value of cells without data in an update instead of decaying them.
+        schedule: ``"split"`` (``epochs`` x ``groups`` updates per batch over random groups of its finished
+            episodes, the authors' code) or ``"batch"`` (one update per batch, the paper's written rule).
+        groups, epochs: the split schedule's groups per epoch and epochs (default 4 x 4, as the default PPO's
+            4 minibatches x 4 epochs).
     """
 
     def __init__(
@@ -50,7 +58,9 @@ class GoalCoordinationGame(CoordinationStrategy):
         temperature: float = 1 / 30,
         alpha: float = 0.1,
         keep_unvisited: bool = False,
-        schedule: str = "batch",
+        schedule: str = "split",
+        groups: int = 4,
+        epochs: int = 4,
     ):
         super().__init__(goal_space, n_agents)
         if int(messages) != messages or messages < 1:
@@ -61,6 +71,8 @@ class GoalCoordinationGame(CoordinationStrategy):
             raise ValueError(f"gcg: alpha must be in (0, 1], got {alpha}")
         if schedule not in SCHEDULES:
             raise ValueError(f"gcg: unknown schedule {schedule!r}; allowed: {list(SCHEDULES)}")
+        if int(groups) != groups or groups < 1 or int(epochs) != epochs or epochs < 1:
+            raise ValueError(f"gcg: groups and epochs must be integers >= 1, got {groups} and {epochs}")
         if n_agents < 2:
             raise ValueError(f"gcg needs at least 2 agents (a leader and a follower), got {n_agents}")
         if messages < goal_space.n_goals:
@@ -71,6 +83,7 @@ class GoalCoordinationGame(CoordinationStrategy):
             )
         self.messages, self.temperature, self.alpha = int(messages), float(temperature), float(alpha)
         self.keep_unvisited, self.schedule = keep_unvisited, schedule
+        self.groups, self.epochs = int(groups), int(epochs)
         self.register_buffer("matrices", torch.zeros(n_agents, goal_space.n_goals, self.messages))
 
     def assign(self, count: int, sampler: GoalSampler, generator: torch.Generator) -> Assignment:
@@ -87,7 +100,18 @@ class GoalCoordinationGame(CoordinationStrategy):
         goal = torch.where(is_leader, leader_goal.unsqueeze(-1), decoded)
         return Assignment(goal, message.unsqueeze(-1).expand(count, N).clone(), is_leader)
 
-    def update(self, episodes: TensorDictBase) -> None:
+    def update(self, episodes: TensorDictBase, generator: torch.Generator | None = None) -> None:
+        """Learn from a batch's finished episodes ``[E, N]`` with the schedule (``generator`` draws the groups)."""
+        if self.schedule == "batch":
+            self.update_once(episodes)
+            return
+        E = episodes.batch_size[0]
+        for _ in range(self.epochs):
+            order = torch.randperm(E, generator=generator)
+            for group in torch.tensor_split(order, self.groups):
+                self.update_once(episodes[group])
+
+    def update_once(self, episodes: TensorDictBase) -> None:
         """One matrix update from finished episodes ``[E, N]`` (those with a message)."""
         message = episodes.get("message")
         played = message[:, 0] >= 0
@@ -131,3 +155,35 @@ class GoalCoordinationGame(CoordinationStrategy):
             "gcg/agreement": float(self.agreement().mean()),
             "gcg/message_entropy": float(self.message_entropy().mean()),
         }
+
+    # ---------------------------------------------------------------------------------- run records
+    def snapshot(self) -> torch.Tensor:
+        """The matrices ``[N, G, M]``, kept at every evaluation for the figures."""
+        return self.matrices.clone()
+
+    def figures(self, snapshots: list[torch.Tensor], run_dir, title: str) -> list:
+        from ..analysis.plots import plot_matrices
+
+        return [plot_matrices(self.matrices, self.goal_space.names, run_dir / "gcg_matrices.png", title)]
+
+
+@dataclass
+class GcgConfig(StrategyConfig):
+    """Config of the Goal-coordination game (``coordinator=gcg``)."""
+
+    strategy: str = "gcg"
+    messages: int = setting(30, ge=1)
+    temperature: float = setting(1 / 30, gt=0.0)
+    alpha: float = setting(0.1, gt=0.0, le=1.0)
+    keep_unvisited: bool = False
+    schedule: str = setting("split", choices=SCHEDULES)  # reproduces the paper (docs/RESULTS.md)
+    groups: int | None = setting(None, ge=1, optional="the learner's minibatches per epoch")
+    epochs: int | None = setting(None, ge=1, optional="the learner's epochs")
+
+    def build(self, goal_space, n_agents, learner=None) -> GoalCoordinationGame:
+        groups, epochs = self.groups, self.epochs
+        if learner is not None:  # the split follows the learner's minibatches unless set
+            groups = groups or max(learner.frames_per_batch // learner.minibatch_size, 1)
+            epochs = epochs or learner.epochs
+        return GoalCoordinationGame(goal_space, n_agents, self.messages, self.temperature, self.alpha,
+                                    self.keep_unvisited, self.schedule, groups or 4, epochs or 4)

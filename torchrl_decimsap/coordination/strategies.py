@@ -14,6 +14,7 @@ episodes at once and may learn from finished episodes (:meth:`CoordinationStrate
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import torch
@@ -22,6 +23,7 @@ from torch import nn
 
 from ..goals import GoalSpace
 from ..samplers import GoalSampler
+from ..validation import ConfigError, setting
 
 
 class Assignment(NamedTuple):
@@ -50,12 +52,23 @@ class CoordinationStrategy(nn.Module, ABC):
     def assign(self, count: int, sampler: GoalSampler, generator: torch.Generator) -> Assignment:
         """Goals for ``count`` new episodes."""
 
-    def update(self, episodes: TensorDictBase) -> None:
-        """Learn from finished training episodes (``[E, N]``: goal_index, message, is_leader, episode_reward)."""
+    # Hooks the training loop calls (it never asks which strategy it runs). The acting state (what ``assign``
+    # reads) lives in the module's buffers, so ``state_dict()`` carries it to a checkpoint or a collection worker.
+    def update(self, episodes: TensorDictBase, generator: torch.Generator | None = None) -> None:
+        """Learn from a batch's finished training episodes (``[E, N]``: goal_index, message, is_leader,
+        episode_reward); ``generator`` is the coordinator's, for any draw the learning needs."""
 
     def measures(self) -> dict[str, float]:
         """Strategy-specific measures to log (the game's agreement, ...)."""
         return {}
+
+    def snapshot(self) -> torch.Tensor | None:
+        """State to keep at every evaluation for figures (the game's matrices), or None."""
+        return None
+
+    def figures(self, snapshots: list[torch.Tensor], run_dir, title: str) -> list:
+        """Figures drawn into ``run_dir`` at the end of a run, from the snapshots kept; returns their paths."""
+        return []
 
     def centralized(self, count: int, sampler: GoalSampler, generator: torch.Generator) -> torch.Tensor:
         """``[count, N]``: one goal per episode from a uniformly chosen agent's sampler, given to everyone."""
@@ -138,3 +151,61 @@ def p_for_alignment(target: float, goal_space: GoalSpace, n_agents: int) -> floa
     indep_num, indep_den = c / G ** (n_agents - 1), 1 - (1 - c) ** n_agents
     # target * (p c + (1-p) indep_den) = p c + (1-p) indep_num, solved for p
     return (indep_num - target * indep_den) / (target * c - target * indep_den - c + indep_num)
+
+
+# ------------------------------------------------------------------------------------------- configs
+@dataclass
+class StrategyConfig:
+    """A strategy's typed config (``coordinator=<name>``): its fields are the strategy's parameters, and
+    :meth:`build` makes the strategy. ``strategy`` is the registered name, or for a strategy from outside the
+    package the import path of its config class (``"my_package.module:MyConfig"``), so any process (a resume, a
+    collection worker) can rebuild it from a saved config. Fields declare their constraints with
+    :func:`~torchrl_decimsap.validation.setting`; a ``check(prefix)`` method adds rules across fields."""
+
+    strategy: str = "independent"
+
+    def build(self, goal_space: GoalSpace, n_agents: int, learner=None) -> CoordinationStrategy:
+        """The strategy; ``learner`` (the algorithm config) is given by the training app, for strategies whose
+        schedule follows it."""
+        raise NotImplementedError
+
+
+@dataclass
+class IndependentConfig(StrategyConfig):
+    strategy: str = "independent"
+
+    def build(self, goal_space, n_agents, learner=None):
+        return Independent(goal_space, n_agents)
+
+
+@dataclass
+class CentralizedConfig(StrategyConfig):
+    strategy: str = "centralized"
+
+    def build(self, goal_space, n_agents, learner=None):
+        return Centralized(goal_space, n_agents)
+
+
+@dataclass
+class BothGoalsConfig(StrategyConfig):
+    strategy: str = "both_goals"
+
+    def build(self, goal_space, n_agents, learner=None):
+        return BothGoals(goal_space, n_agents)
+
+
+@dataclass
+class AlignedConfig(StrategyConfig):
+    """``p`` (a probability) or ``target_alignment`` (the measured alignment wanted); neither: 50 %-aligned."""
+
+    strategy: str = "aligned"
+    p: float | None = setting(None, ge=0.0, le=1.0, optional="use target_alignment")
+    target_alignment: float | None = setting(None, gt=0.0, le=1.0, optional="0.5, unless p is given")
+
+    def check(self, prefix: str) -> None:
+        if self.p is not None and self.target_alignment is not None:
+            raise ConfigError(f"{prefix}p={self.p} and {prefix}target_alignment={self.target_alignment} are both "
+                              f"set; aligned takes one of them (or neither: target_alignment 0.5)")
+
+    def build(self, goal_space, n_agents, learner=None):
+        return Aligned(goal_space, n_agents, p=self.p, target_alignment=self.target_alignment)

@@ -87,9 +87,8 @@ class PPOLearner(nn.Module):
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
         self.register_buffer("kl_coeff", torch.tensor(float(cfg.kl_coeff)))
 
-    def learn(self, batch: TensorDictBase, coordinator=None, generator: torch.Generator | None = None) -> dict:
-        """PPO epochs over ``batch`` (``[B, T]``); with a per-minibatch game schedule, ``coordinator.update_game``
-        is called on every minibatch."""
+    def learn(self, batch: TensorDictBase, generator: torch.Generator | None = None) -> dict:
+        """PPO epochs over ``batch`` (``[B, T]``); ``generator`` draws the minibatch order."""
         cfg = self.cfg
         if STATE_VALUE in batch.keys(True):  # a recurrent critic also ran during collection: recompute
             del batch[STATE_VALUE]
@@ -121,8 +120,6 @@ class PPOLearner(nn.Module):
                 if cfg.max_grad_norm:
                     nn.utils.clip_grad_norm_(self.loss.parameters(), cfg.max_grad_norm)
                 self.optimizer.step()
-                if coordinator is not None:
-                    coordinator.update_game(mb)
                 for k in ("loss_objective", "loss_critic", "clip_fraction"):
                     sums[k] = sums.get(k, 0.0) + float(out[k].detach())
                 count += 1

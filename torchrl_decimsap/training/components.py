@@ -20,6 +20,7 @@ from ..config import TrainConfig, validate
 from ..envs import LandmarksEnv
 from ..goals import GoalSpace
 from ..learners import PPOLearner, critic_input_module, make_actor, make_critic, recurrent_primers
+from ..samplers import make_sampler
 from ..seeding import stream_seed
 from ..transforms import GoalCoordinator, goal_env
 from .evaluation import CoordinatedEvaluator
@@ -53,9 +54,9 @@ def build(cfg: TrainConfig, num_envs: int | None = None) -> Components:
     base = LandmarksEnv(e.layout, num_envs=B, n_agents=e.n_agents, max_steps=e.max_steps, device=cfg.device,
                         seed=seed("spawn"))
     goal_space = GoalSpace(base.n_landmarks, beta=cfg.beta, goal_set=e.goal_set)
-    coordinator = GoalCoordinator.make(cfg.coordinator.strategy, goal_space, e.n_agents, B,
-                                       sampler=cfg.sampler.name, sampler_kwargs=cfg.sampler.kwargs(),
-                                       seed=seed("coordinator"), **cfg.coordinator.strategy_kwargs())
+    strategy = cfg.coordinator.build(goal_space, e.n_agents, learner=cfg.algorithm)
+    sampler = make_sampler(cfg.sampler.name, e.n_agents, goal_space.n_goals, **cfg.sampler.kwargs())
+    coordinator = GoalCoordinator(strategy, sampler, B, seed=seed("coordinator"))
     env = goal_env(base, coordinator)
     env.transform[1]._rng.manual_seed(seed("goals"))
     m, recurrent = cfg.model, cfg.model.name == "gru"

@@ -27,6 +27,13 @@ from ..learners.recurrent import recurrent_primers
 from ..transforms import GoalConditioning
 
 
+def goal_landmark(touches: torch.Tensor, goal_hot: torch.Tensor) -> torch.Tensor:
+    """``[B, N]``: the goal landmark each agent touches (the first, if several), -1 when it touches none of its
+    goal's landmarks (with three agents, one can share a cooperative success standing anywhere)."""
+    on_goal = touches.bool() & goal_hot
+    return torch.where(on_goal.any(-1), on_goal.float().argmax(-1), torch.full(on_goal.shape[:-1], -1))
+
+
 class CoordinatedEvaluator:
     """Runs ``episodes`` fresh episodes per goal of ``goal_space`` with a policy; :meth:`run` returns measures."""
 
@@ -71,8 +78,7 @@ class CoordinatedEvaluator:
                 nxt = td.get("next")
                 reward = nxt.get(keys.REWARD).squeeze(-1).cpu()
                 hit = (reward > 0) & (landmark < 0) & ~finished.unsqueeze(-1)
-                on_goal = (nxt.get(keys.TOUCHES).cpu() & goal_hot).float().argmax(-1)
-                landmark = torch.where(hit, on_goal, landmark)
+                landmark = torch.where(hit, goal_landmark(nxt.get(keys.TOUCHES).cpu(), goal_hot), landmark)
                 done = nxt.get(keys.DONE).squeeze(-1).cpu() & ~finished
                 group_reward = torch.where(done, nxt.get(keys.EPISODE_REWARD).squeeze(-1).cpu().sum(-1), group_reward)
                 success = torch.where(done, nxt.get(keys.AGENT_TERMINATED).squeeze(-1).cpu().all(-1), success)

@@ -22,7 +22,7 @@ from ..config import ConfigError, TrainConfig
 
 CONFIG, METRICS, CHECKPOINT, SUMMARY, PROVENANCE = (
     "config.yaml", "metrics.jsonl", "checkpoint.pt", "summary.json", "provenance.json")
-RUN_FILES = (CONFIG, METRICS, CHECKPOINT, SUMMARY, PROVENANCE, "gcg_matrices.pt", "curves.png", "gcg_matrices.png",
+RUN_FILES = (CONFIG, METRICS, CHECKPOINT, SUMMARY, PROVENANCE, "snapshots.pt", "gcg_matrices.pt", "curves.png", "gcg_matrices.png",
              "checkpoint.pt.tmp", "metrics.jsonl.tmp", "config.yaml.tmp", "summary.json.tmp")
 RUN_FOLDERS = ("csv",)
 FREE_KEYS = ("run_dir", "resume", "overwrite", "progress", "threads", "device", "logger")

@@ -7,8 +7,9 @@
     -> log (metrics.jsonl, wandb/csv) -> checkpoint
 
 Run directory: ``config.yaml`` (the composed config), ``provenance.json`` (code and versions of every start),
-``metrics.jsonl``, ``checkpoint.pt``, ``gcg_matrices.pt`` (gcg: the matrices at every evaluation), and at the
-end ``curves.png``, ``gcg_matrices.png`` and ``summary.json``. ``summary.json`` is written last: a directory
+``metrics.jsonl``, ``checkpoint.pt``, ``snapshots.pt`` (strategies with a snapshot, e.g. gcg's matrices, at every
+evaluation), and at the end ``curves.png``, the strategy's figures (gcg: ``gcg_matrices.png``) and
+``summary.json``. ``summary.json`` is written last: a directory
 without it is an unfinished run, which ``resume=true`` continues from its last checkpoint to the same total
 budget (:mod:`.run_dir` says what a start may do with a directory).
 
@@ -80,13 +81,16 @@ def train(cfg: TrainConfig) -> dict:
         clear_run(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     state = load_checkpoint(run_dir) if todo.kind == "resume" else None
-    iteration, frames, wall, matrices = 0, 0, 0.0, {"iteration": [], "frames": [], "matrices": []}
+    iteration, frames, wall, snapshots = 0, 0, 0.0, {"iteration": [], "frames": [], "snapshots": []}
     if state is not None:
         c.learner.load_state_dict(state["learner"])
         c.learner.optimizer.load_state_dict(state["optimizer"])
         c.coordinator.load_state_dict(state["coordinator"])
         set_rng_state(c, state["rng"])
-        iteration, frames, wall, matrices = state["iteration"], state["frames"], state["wall_time_s"], state["matrices"]
+        iteration, frames, wall = state["iteration"], state["frames"], state["wall_time_s"]
+        snapshots = state.get("snapshots") or {"iteration": state["matrices"]["iteration"],  # earlier versions
+                                               "frames": state["matrices"]["frames"],
+                                               "snapshots": state["matrices"]["matrices"]}
     if todo.kind == "resume":  # keep the rows up to the checkpoint (a truncated last line is dropped too)
         write_metrics(run_dir, [r for r in read_metrics(run_dir) if r["iteration"] <= iteration])
         (run_dir / SUMMARY).unlink(missing_ok=True)  # a complete run whose budget was raised: unfinished again
@@ -97,10 +101,10 @@ def train(cfg: TrainConfig) -> dict:
               f"see {run_dir / 'provenance.json'}")
     log = MetricsLog(run_dir, cfg, record)
     try:
-        _loop(cfg, c, run_dir, log, iteration, frames, wall, matrices)
+        _loop(cfg, c, run_dir, log, iteration, frames, wall, snapshots)
     finally:
         log.close()
-    return finish(run_dir, cfg, c, matrices)
+    return finish(run_dir, cfg, c, snapshots)
 
 
 def _with_budget(run_dir: Path, cfg: TrainConfig) -> TrainConfig:
@@ -113,8 +117,8 @@ def _with_budget(run_dir: Path, cfg: TrainConfig) -> TrainConfig:
 
 
 def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, iteration: int, frames: int,
-          wall: float, matrices: dict) -> None:
-    is_gcg = cfg.coordinator.strategy == "gcg"
+          wall: float, snapshots: dict) -> None:
+    strategy = c.coordinator.strategy
     remaining = cfg.total_frames - frames
     if remaining <= 0:
         return
@@ -131,16 +135,17 @@ def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, itera
             row.update(c.coordinator.update(batch))  # Algorithm 1: the coordinator learns from the batch first
             row.update(training_measures(batch, c.goal_space))
             add_critic_inputs(cfg.algorithm.name, batch, c.actor)
-            row.update(c.learner.learn(batch, c.coordinator, c.ppo_generator))
+            row.update(c.learner.learn(batch, c.ppo_generator))
             collector.update_policy_weights_()
             last = frames >= cfg.total_frames
             if iteration % cfg.eval_every == 0 or last:
                 last_eval = c.evaluator.run(c.actor, cfg.eval_deterministic)
                 row.update(last_eval)
-                if is_gcg:
-                    matrices["iteration"].append(iteration)
-                    matrices["frames"].append(frames)
-                    matrices["matrices"].append(c.coordinator.strategy.matrices.clone())
+                snapshot = strategy.snapshot()
+                if snapshot is not None:
+                    snapshots["iteration"].append(iteration)
+                    snapshots["frames"].append(frames)
+                    snapshots["snapshots"].append(snapshot)
             row["wall_time_s"] = round(time.perf_counter() - start, 3)
             log.write(row)
             bar.update(batch.numel())
@@ -151,10 +156,10 @@ def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, itera
                 save_checkpoint(run_dir, {
                     "iteration": iteration, "frames": frames, "wall_time_s": row["wall_time_s"],
                     "learner": c.learner.state_dict(), "optimizer": c.learner.optimizer.state_dict(),
-                    "coordinator": c.coordinator.state_dict(), "rng": rng_state(c), "matrices": matrices,
+                    "coordinator": c.coordinator.state_dict(), "rng": rng_state(c), "snapshots": snapshots,
                 })
-                if is_gcg:
-                    torch.save(matrices, run_dir / "gcg_matrices.pt")
+                if snapshots["snapshots"]:
+                    torch.save(snapshots, run_dir / "snapshots.pt")
             if last:
                 break
     finally:
@@ -162,15 +167,14 @@ def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, itera
         collector.shutdown()
 
 
-def finish(run_dir: Path, cfg: TrainConfig, c: Components, matrices: dict) -> dict:
+def finish(run_dir: Path, cfg: TrainConfig, c: Components, snapshots: dict) -> dict:
     """Figures and ``summary.json`` (written last: it marks the run complete)."""
-    from ..analysis.plots import plot_curves, plot_matrices
+    from ..analysis.plots import plot_curves
 
     rows = read_metrics(run_dir)
     title = f"{cfg.coordinator.strategy}, {cfg.env.layout}, beta={cfg.beta}, seed={cfg.seed}"
     figure = plot_curves(rows, run_dir / "curves.png", title)
-    if cfg.coordinator.strategy == "gcg":
-        plot_matrices(c.coordinator.strategy.matrices, c.goal_space.names, run_dir / "gcg_matrices.png", title)
+    c.coordinator.strategy.figures(snapshots["snapshots"], run_dir, title)
     evals = [r for r in rows if r.get("eval/reward_normalized") is not None]
     final = {k: v for k, v in (evals[-1] if evals else {}).items() if not k.startswith(("eval/goal/", "train/goal/"))}
     summary = {"run_dir": str(run_dir), "figure": str(figure), "frames": rows[-1]["frames"] if rows else 0,

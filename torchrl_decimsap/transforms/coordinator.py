@@ -10,9 +10,9 @@ every step, so collected batches carry them; the other worlds keep theirs. Place
     batch = env.rollout(250, break_when_any_done=False)
     env.transform[0].update(batch)      # the game and the samplers learn from the finished episodes
 
-Learning happens only in :meth:`update` (and :meth:`update_game` for the per-minibatch schedule), from the
-training episodes that finished in a batch. :meth:`evaluate` switches to the coordinated evaluation of SPEC 6:
-every agent is handed the same given goal and nothing learns until :meth:`stop_evaluation`.
+Learning happens only in :meth:`update`, from the training episodes that finished in a batch (the strategy's
+own schedule, e.g. the game's split into groups, runs inside it). The coordinated evaluation of SPEC 6 has its
+own env and never touches the coordinator (:class:`~torchrl_decimsap.training.CoordinatedEvaluator`).
 """
 
 from __future__ import annotations
@@ -60,7 +60,6 @@ class GoalCoordinator(Transform):
         self.register_buffer("goal_index", torch.zeros(shape, dtype=torch.long))
         self.register_buffer("message", torch.full(shape, -1, dtype=torch.long))
         self.register_buffer("is_leader", torch.zeros(shape, dtype=torch.bool))
-        self.eval_goal: int | None = None
 
     @classmethod
     def make(cls, strategy: str, goal_space: GoalSpace, n_agents: int, num_envs: int, sampler: str = "uniform",
@@ -98,12 +97,7 @@ class GoalCoordinator(Transform):
         self._check_shape(tensordict_reset.get(keys.AGENTS).batch_size)
         env_ids = keys.reset_env_ids(tensordict, self.num_envs)
         if env_ids.numel():
-            count = env_ids.numel()
-            if self.eval_goal is not None:
-                goal = torch.full((count, self.n_agents), self.eval_goal, dtype=torch.long)
-                message, leader = torch.full_like(goal, -1), torch.zeros_like(goal, dtype=torch.bool)
-            else:
-                goal, message, leader = self.strategy.assign(count, self.sampler, self._rng)
+            goal, message, leader = self.strategy.assign(env_ids.numel(), self.sampler, self._rng)
             self.goal_index[env_ids], self.message[env_ids], self.is_leader[env_ids] = goal, message, leader
         return self._write(tensordict_reset)
 
@@ -124,41 +118,19 @@ class GoalCoordinator(Transform):
     # ---------------------------------------------------------------------------------------- learning
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """Learn from the training episodes that finished in a collected ``batch``: every agent's sampler from
-        its own outcomes, and the strategy (the game's matrices, unless its schedule is per minibatch).
-        Does nothing in evaluation mode. Returns the strategy's measures."""
-        if self.eval_goal is not None:
-            return {}
+        its own outcomes, then the strategy (with its own schedule). Returns the strategy's measures."""
         episodes = finished_episodes(batch)
         if episodes.batch_size[0]:
             self.sampler.update(episodes.get("goal_index"), episodes.get("episode_reward"))
-        if getattr(self.strategy, "schedule", "batch") == "batch":
-            self.strategy.update(episodes)
+        self.strategy.update(episodes, self._rng)
         return self.strategy.measures()
-
-    def update_game(self, minibatch: TensorDictBase) -> None:
-        """The authors' schedule: one game update from the episodes that finished in a PPO minibatch."""
-        if self.eval_goal is None and getattr(self.strategy, "schedule", "batch") == "minibatch":
-            self.strategy.update(finished_episodes(minibatch))
-
-    # -------------------------------------------------------------------------------------- evaluation
-    def evaluate(self, goal) -> "GoalCoordinator":
-        """Coordinated evaluation (SPEC 6): from the next reset on, every agent gets ``goal`` (index or name);
-        all learning state is frozen until :meth:`stop_evaluation`."""
-        self.eval_goal = int(self.goal_space.as_index(goal))
-        return self
-
-    def stop_evaluation(self) -> "GoalCoordinator":
-        """Back to training: goals from the strategy again, learning in :meth:`update`."""
-        self.eval_goal = None
-        return self
 
     # ------------------------------------------------------------------------------------- checkpoints
     def get_extra_state(self) -> dict:
-        return {"rng": self._rng.get_state(), "eval_goal": self.eval_goal}
+        return {"rng": self._rng.get_state()}
 
     def set_extra_state(self, state: dict) -> None:
         self._rng.set_state(state["rng"])
-        self.eval_goal = state["eval_goal"]
 
 
 def goal_env(

@@ -2,7 +2,7 @@
 # Give coordinator.p (a probability) or coordinator.target_alignment (the measured alignment wanted);
 # with neither, the paper's 50 %-aligned baseline (target_alignment 0.5, p = 0.538 with 3 landmarks).
 defaults:
-  - base_coordinator
+  - base_aligned
   - _self_
 
 strategy: aligned
