@@ -49,9 +49,11 @@ def test_joblib_multirun_and_report(tmp_path):
     assert "| coordinator=gcg | 2 |" in text and "| coordinator=independent | 2 |" in text
     assert "| method | alignment 25 % |" in text
     for fig in ("curves.png", "specialization.png", "coevolution_coordinator_gcg.png",
-                "coevolution_coordinator_independent.png", "gcg_matrices_early.png", "gcg_matrices_middle.png",
-                "gcg_matrices_end.png"):
+                "coevolution_coordinator_independent.png"):
         assert (tmp_path / "report_figures" / fig).stat().st_size > 1000, fig
+    for label in ("early", "middle", "end"):  # the game's matrices for every gcg seed
+        assert len(list((tmp_path / "report_figures").glob(f"gcg_matrices_*_{label}.png"))) == 2, label
+    assert text.count("coordinator=gcg, seed ") == 2
     # a filter keeps the matching runs only, and then nothing varies but the seed
     only = write_report([tmp_path], tmp_path / "gcg.md", reps=100, where=["coordinator=gcg"])
     assert "| gcg | 2 |" in only.read_text() and "independent" not in only.read_text()
@@ -86,3 +88,20 @@ def test_slurm_launcher_config_composes():
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     assert "SlurmLauncher" in done.stdout and "cpus_per_task: 2" in done.stdout
+
+
+def test_methods_are_named_by_any_key_that_differs():
+    """A sweep over alpha (a gcg-only key) and the strategy: gcg runs are told apart by coordinator.alpha, the
+    independent run (which has no alpha) by its strategy alone; the seed and bookkeeping never name a method."""
+    from torchrl_decimsap.analysis.runs import method_keys
+
+    gcg = lambda alpha, seed: {"coordinator": {"strategy": "gcg", "alpha": alpha, "messages": 30},  # noqa: E731
+                               "seed": seed, "threads": seed, "algorithm": {"lr": 0.001}}
+    independent = {"coordinator": {"strategy": "independent"}, "seed": 0, "algorithm": {"lr": 0.001}}
+    assert method_keys([gcg(0.1, 0), gcg(0.05, 1), independent]) == ["coordinator", "coordinator.alpha"]
+    assert method_keys([gcg(0.1, 0), gcg(0.1, 1)]) == []
+    lr = [dict(gcg(0.1, 0), algorithm={"lr": 0.001}), dict(gcg(0.1, 1), algorithm={"lr": 0.0003})]
+    assert method_keys(lr) == ["algorithm.lr"]
+    assert parse_where(["coordinator.alpha=0.05"]) == {"coordinator.alpha": "0.05"}
+    with pytest.raises(ValueError, match="coordinator.alfa"):
+        parse_where(["coordinator.alfa=0.05"])

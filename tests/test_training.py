@@ -3,7 +3,6 @@
 import json
 
 import pytest
-import torch
 
 from torchrl_decimsap.hydra_config import compose_config
 from torchrl_decimsap.training import build, train
@@ -37,7 +36,7 @@ def test_every_combination_writes_its_outputs(tmp_path, coordinator, algorithm, 
         assert key in evals[-1], key
     for name in ("config.yaml", "checkpoint.pt", "curves.png", "summary.json"):
         assert (tmp_path / name).exists(), name
-    assert (tmp_path / "gcg_matrices.pt").exists() == (coordinator == "gcg")
+    assert (tmp_path / "snapshots.pt").exists() == (coordinator == "gcg")
     assert (tmp_path / "gcg_matrices.png").exists() == (coordinator == "gcg")
     assert json.loads((tmp_path / "summary.json").read_text())["frames"] == 96
     assert result["final"]["eval/reward_normalized"] == evals[-1]["eval/reward_normalized"]
@@ -111,12 +110,10 @@ def test_bad_configs_fail_before_writing_anything(tmp_path, override, match):
         return
     with pytest.raises(ValueError, match=match):  # refused when composed ...
         tiny(tmp_path / "run", *overrides)
-    cfg = tiny(tmp_path / "run")
+    cfg = tiny(tmp_path / "run", *(["coordinator=aligned"] if "target_alignment" in override else []))
     key, value = override.split("=")
     section, name = key.split(".")
     setattr(getattr(cfg, section), name, type(getattr(getattr(cfg, section), name) or 0.0)(value))
-    if "target_alignment" in override:
-        cfg.coordinator.strategy = "aligned"
     with pytest.raises(ValueError, match=match):  # ... and by train() when built in Python
         train(cfg)
     assert not (tmp_path / "run").exists()

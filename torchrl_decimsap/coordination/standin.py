@@ -7,7 +7,8 @@ learn from those episodes:
 - ``cooperative``: cooperative goals only; every agent gets 1 when all agents hold the same goal, else 0;
 - ``all``: all goals; an individual goal pays a sure 1/beta, a cooperative goal 1 when all agents share it.
 
-    python -m torchrl_decimsap.coordination.standin            # the table in docs/COORDINATION.md
+    python -m torchrl_decimsap.coordination.standin            # the tables in docs/COORDINATION.md
+    python -m torchrl_decimsap.coordination.standin --schedules --betas 2 --messages 30   # schedules compared
 """
 
 from __future__ import annotations
@@ -42,9 +43,21 @@ def play(goal_space: GoalSpace, n_agents: int = 2, updates: int = 20, episodes: 
         a = game.assign(episodes, sampler, gen)
         reward = standin_reward(a.goal_index, goal_space)
         game.update(TensorDict({"goal_index": a.goal_index, "message": a.message, "is_leader": a.is_leader,
-                                "episode_reward": reward}, batch_size=a.goal_index.shape))
+                                "episode_reward": reward}, batch_size=a.goal_index.shape), gen)
         out.append(alignment(a.goal_index, goal_space))
     return out
+
+
+SCHEDULE_STUDY = {  # the game's update schedules, and controls that change one thing each
+    "batch: 1 update": {"schedule": "batch"},
+    "split 4 groups x 4 epochs (default)": {"schedule": "split", "groups": 4, "epochs": 4},
+    "split 16 groups x 1 epoch": {"schedule": "split", "groups": 16, "epochs": 1},
+    "split 4 groups x 1 epoch": {"schedule": "split", "groups": 4, "epochs": 1},
+    "16 full-batch updates (1 group x 16 epochs)": {"schedule": "split", "groups": 1, "epochs": 16},
+    "batch, alpha 0.815 (= 1 - 0.9^16)": {"schedule": "batch", "alpha": 1 - 0.9**16},
+    "split 4 x 4, keep unvisited": {"schedule": "split", "groups": 4, "epochs": 4, "keep_unvisited": True},
+    "batch, keep unvisited": {"schedule": "batch", "keep_unvisited": True},
+}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -57,10 +70,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--betas", type=float, nargs="+", default=[2.0, 4.0, 8.0])
     parser.add_argument("--messages", type=int, nargs="+", default=[21, 30, 40])
     parser.add_argument("--keep-unvisited", action="store_true")
+    parser.add_argument("--schedules", action="store_true", help="compare the update schedules (SCHEDULE_STUDY)")
     args = parser.parse_args(argv)
     import warnings
 
     warnings.simplefilter("ignore")
+    if args.schedules:
+        for beta in args.betas:
+            space = GoalSpace(args.landmarks, beta=beta)
+            for name, kwargs in SCHEDULE_STUDY.items():
+                runs = [play(space, updates=args.updates, episodes=args.episodes, seed=s, messages=args.messages[0],
+                             **kwargs) for s in range(args.seeds)]
+                finals = [r[-1] for r in runs]
+                print(json.dumps({"beta": beta, "messages": args.messages[0], "schedule": name,
+                                  "final_alignment": [round(a, 3) for a in finals],
+                                  "mean": round(sum(finals) / len(finals), 3)}), flush=True)
+        return
     coop = GoalSpace(args.landmarks, goal_set="cooperative")
     for m in args.messages:
         runs = [play(coop, updates=args.updates, episodes=args.episodes, seed=s, messages=m,
