@@ -127,3 +127,22 @@ def test_episode_reward_at_the_end_of_an_episode_survives_the_auto_reset():
     at_done = nxt["agents", "episode_reward"][nxt["done"].squeeze(-1)].sum()
     unfinished = nxt["agents", "episode_reward"][:, -1][~nxt["done"][:, -1].squeeze(-1)].sum()
     assert total > 0 and torch.isclose(total, at_done + unfinished)
+
+
+def test_one_owner_for_the_goals():
+    """In the stack the coordinator owns and writes the goals; GoalConditioning only reads them (it declares
+    nothing about goals); standing alone, GoalConditioning owns them."""
+    from torchrl.envs import TransformedEnv
+
+    from torchrl_decimsap.transforms import GoalConditioning
+
+    env = make("gcg", num_envs=4, max_steps=5)
+    conditioning = env.transform[1]
+    td = env.reset()
+    assert not conditioning.owns_goals
+    assert torch.equal(td["agents", "goal_index"], env.transform[0].goal_index)
+    assert torch.equal(conditioning.episodes.goal_index, env.transform[0].goal_index)
+    check_env_specs(env)
+    alone = TransformedEnv(LandmarksEnv("landmarks3", num_envs=4), GoalConditioning(goals=[3, 3]))
+    assert alone.transform.owns_goals and (alone.reset()["agents", "goal_index"] == 3).all()
+    check_env_specs(alone)

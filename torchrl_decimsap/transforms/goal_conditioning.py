@@ -5,15 +5,15 @@ SPEC.md sections 2 ("Episodes") and 3; DESIGN.md "Goals live in transforms". Put
 
     env = TransformedEnv(LandmarksEnv("landmarks3", num_envs=64), GoalConditioning(beta=2))
 
-At every (partial) reset each resetting world gets its agents' goals, from the first of:
-
-1. ``("agents", "goal_index")`` written into the reset output by an earlier transform (a goal coordinator);
-2. the fixed goals given to the constructor or :meth:`set_goals` (indices, bit-string names or multi-hot);
-3. uniform draws from the goal set, with this transform's own generator.
+One owner per piece of goal state: when an earlier transform (a goal coordinator) declares
+``("agents", "goal_index")``, that transform owns the goals and writes them; this one only reads them at every
+(partial) reset. Standing alone, this transform owns them: each resetting world gets its agents' goals from the
+fixed goals given to the constructor or :meth:`set_goals` (indices, bit-string names or multi-hot), else from
+uniform draws with this transform's own generator, and it declares and writes ``goal``/``goal_index``.
 
 The other worlds keep their goals. On every step the transform appends the goal (and with
 ``observe_other_goals=True`` the other agents' goals, the both-goals method) to ``("agents", "observation")``,
-writes ``goal``/``goal_index``, computes each agent's own reward from the touches, marks it
+computes each agent's own reward from the touches, marks it
 ``("agents", "terminated")`` when its goal is achieved, replaces its later actions by the null action and ends
 the episode (root ``terminated``) once every agent is done.
 
@@ -67,6 +67,8 @@ class GoalConditioning(Transform):
         self.observe_other_goals = observe_other_goals
         self._rng = make_generator(seed)
         self.episodes: GoalEpisodes | None = None
+        self.owns_goals = True
+        """False when an earlier transform declares the goals (it owns and writes them; this one reads them)."""
 
     # ------------------------------------------------------------------------------------------ set-up
     def _setup(self, observation_spec: Composite) -> None:
@@ -82,6 +84,7 @@ class GoalConditioning(Transform):
                 f"goal_space has {self._goal_space.n_landmarks} landmarks but the env has {n_landmarks}"
             )
         self.episodes = GoalEpisodes(self._goal_space, num_envs, n_agents, self.observe_other_goals)
+        self.owns_goals = "goal_index" not in observation_spec[keys.AGENTS].keys()
         if self._fixed_goals is not None:
             self.set_goals(self._fixed_goals)
 
@@ -120,8 +123,9 @@ class GoalConditioning(Transform):
         B, N = ep.num_envs, ep.n_agents
         device = obs.device
         agents["observation"] = Unbounded((B, N, obs.shape[-1] + ep.goal_size), device=device)
-        agents["goal"] = Unbounded((B, N, self.goal_space.n_landmarks), device=device)
-        agents["goal_index"] = Categorical(self.goal_space.n_goals, shape=(B, N), device=device)
+        if self.owns_goals:
+            agents["goal"] = Unbounded((B, N, self.goal_space.n_landmarks), device=device)
+            agents["goal_index"] = Categorical(self.goal_space.n_goals, shape=(B, N), device=device)
         flag = dict(n=2, shape=(B, N, 1), dtype=torch.bool, device=device)
         agents["done"] = Categorical(**flag)
         agents["terminated"] = Categorical(**flag)
@@ -139,9 +143,8 @@ class GoalConditioning(Transform):
         return self._write(tensordict_reset, truncated=None)
 
     def _goals_for(self, env_ids: torch.Tensor, tensordict_reset: TensorDictBase) -> torch.Tensor:
-        given = tensordict_reset.get(keys.GOAL_INDEX, None)
-        if given is not None:
-            return self.goal_space.as_index(given.cpu())[env_ids]
+        if not self.owns_goals:  # read from the owner's reset output
+            return tensordict_reset.get(keys.GOAL_INDEX).cpu()[env_ids]
         if self._fixed_goals is not None:
             return self._fixed_goals[env_ids]
         return self.goal_space.sample((env_ids.numel(), self.episodes.n_agents), self._rng)
@@ -168,8 +171,9 @@ class GoalConditioning(Transform):
         device = td.get(keys.TOUCHES).device
         obs = td.get(keys.OBSERVATION)
         td.set(keys.OBSERVATION, torch.cat([obs, ep.goal_observation().to(device)], dim=-1))
-        td.set(keys.GOAL, self.goal_space.multi_hot(ep.goal_index).to(device))
-        td.set(keys.GOAL_INDEX, ep.goal_index.clone().to(device))
+        if self.owns_goals:
+            td.set(keys.GOAL, self.goal_space.multi_hot(ep.goal_index).to(device))
+            td.set(keys.GOAL_INDEX, ep.goal_index.clone().to(device))
         terminated = ep.done.unsqueeze(-1).to(device, copy=True)  # copies: the buffers change at the next reset
         done = terminated if truncated is None else terminated | truncated.unsqueeze(-2)
         td.set(keys.AGENT_TERMINATED, terminated)
