@@ -21,3 +21,14 @@ def open_world():
         return world
 
     return make
+
+
+@pytest.fixture
+def agg():
+    """matplotlib's Agg backend, as on a machine without a display (restored afterwards): no window opens."""
+    import matplotlib.pyplot as plt
+
+    before = plt.get_backend()
+    plt.switch_backend("agg")
+    yield plt
+    plt.switch_backend(before)

@@ -218,16 +218,6 @@ def test_each_agent_has_its_own_spaces():
     assert [a0.sample() for _ in range(20)] == [a1.sample() for _ in range(20)]
 
 
-@pytest.fixture
-def agg():
-    """matplotlib's Agg backend, as on a machine without a display (restored afterwards): no window opens."""
-    import matplotlib.pyplot as plt
-
-    before = plt.get_backend()
-    plt.switch_backend("agg")
-    yield plt
-    plt.switch_backend(before)
-
 
 def test_pettingzoo_render_test(agg):
     """render_test builds the AEC env with render_mode="human" and then each mode of metadata["render_modes"]."""

@@ -131,16 +131,6 @@ def test_record_episode_with_policy_and_max_steps(tmp_path):
     assert len(calls) == 3
 
 
-@pytest.fixture
-def agg():
-    """matplotlib's Agg backend, as on a machine without a display (restored afterwards)."""
-    import matplotlib.pyplot as plt
-
-    before = plt.get_backend()
-    plt.switch_backend("agg")
-    yield plt
-    plt.switch_backend(before)
-
 
 def test_frame_window_is_unavailable_without_a_display(agg):
     assert FrameWindow.available() is False
