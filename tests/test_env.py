@@ -7,20 +7,33 @@ from torchrl.envs.utils import step_mdp
 from torchrl_decimsap import LandmarksEnv, Landmark, Layout
 from torchrl_decimsap.envs.geometry import box_gaps
 from torchrl_decimsap.envs.layouts import AGENT_RADIUS, SPAWN_RANGE, TOUCH_MARGIN
+from torchrl_decimsap.envs import world as world_module
 from torchrl_decimsap.envs.world import encode_action
 
 
-def test_touches_at_any_substep_match_geometry():
-    """Record every sub-step's positions and compare the env's touches with gaps <= 2.5 px at any of them."""
+@pytest.mark.parametrize("chunk_size", [None, 3])
+def test_touches_at_any_substep_match_geometry(monkeypatch, chunk_size):
+    """Record every sub-step's positions and compare the env's touches with gaps <= 2.5 px at any of them.
+
+    With ``chunk_size=3`` the 8 worlds live in 3 pymunk spaces (3 + 3 + 2 worlds)."""
+    if chunk_size is not None:
+        monkeypatch.setattr(world_module, "CHUNK_WORLDS", chunk_size)
     env = LandmarksEnv("landmarks6", num_envs=8, seed=3)
     world = env.world
-    substeps, original = [], world.space.step
+    assert len(world.spaces) == (1 if chunk_size is None else 3)
+    substeps = {}  # chunk -> the positions of its agents after each of its sub-steps
 
-    def recording_step(dt):
-        original(dt)
-        substeps.append(torch.tensor([list(b.position) for b in world._bodies], dtype=torch.float64))
+    def recorder(c, original):
+        bodies = world._bodies[world._chunks[c].start * 2:world._chunks[c].stop * 2]
 
-    world.space.step = recording_step
+        def recording_step(dt):
+            original(dt)
+            substeps.setdefault(c, []).append(torch.tensor([list(b.position) for b in bodies], dtype=torch.float64))
+
+        return recording_step
+
+    for c, space in enumerate(world.spaces):
+        space.step = recorder(c, space.step)
     env.reset()
     g = torch.Generator().manual_seed(0)
     offsets = world._offset_xy.expand(-1, 2, -1).reshape(-1, 2)
@@ -31,7 +44,7 @@ def test_touches_at_any_substep_match_geometry():
         td = env.reset() if _ % 150 == 0 else None
         substeps.clear()
         touches = world.step(encode_action(force, turn))
-        pos = torch.stack(substeps) - offsets  # [10, B*N, 2]
+        pos = torch.cat([torch.stack(substeps[c]) for c in sorted(substeps)], 1) - offsets  # [10, B*N, 2]
         gaps = box_gaps(pos, world.boxes[4:]) - AGENT_RADIUS  # [10, B*N, L]
         expected = (gaps <= TOUCH_MARGIN).any(0).reshape(8, 2, -1)
         assert torch.equal(touches, expected)

@@ -1,11 +1,12 @@
 """Benchmarks that print numbers (one JSON object per line); not tests.
 
-    python -m torchrl_decimsap.bench env                      # both layouts, 64 and 256 worlds
+    python -m torchrl_decimsap.bench env                      # both layouts, 64, 256, 1024 and 4096 worlds
     python -m torchrl_decimsap.bench env --layout landmarks3 --num-envs 256 --seconds 5 --stack raw
 
 ``env`` steps the TorchRL stack with uniformly random actions for a few seconds per configuration, auto-resetting
-finished worlds like a collector does, and reports env steps/s (world steps), agent steps/s and the peak
-resident memory. Each configuration runs in its own subprocess so that its ``peak_rss_mb`` is its own.
+finished worlds like a collector does, and reports env steps/s (world steps), agent steps/s, the time to build
+the stack (``construct_s``) and to reset it the first time (``first_reset_s``), and the peak resident memory.
+Each configuration runs in its own subprocess so that its ``peak_rss_mb`` and timings are its own.
 ``--stack goals`` (default) measures ``LandmarksEnv`` + ``GoalConditioning``, what training uses;
 ``--stack raw`` the env alone.
 
@@ -43,11 +44,15 @@ def bench_env(layout: str, num_envs: int, n_agents: int, seconds: float, stack: 
     from .transforms import GoalConditioning
 
     torch.set_num_threads(1)
+    tick = time.perf_counter()
     env = LandmarksEnv(layout, num_envs=num_envs, n_agents=n_agents, seed=seed)
     if stack == "goals":
         env = TransformedEnv(env, GoalConditioning(seed=seed))
+    construct = time.perf_counter() - tick
     gen = torch.Generator().manual_seed(seed)
+    tick = time.perf_counter()
     td = env.reset()
+    first_reset = time.perf_counter() - tick
 
     def run(steps: int):
         nonlocal td
@@ -71,6 +76,8 @@ def bench_env(layout: str, num_envs: int, n_agents: int, seconds: float, stack: 
         "agent_steps_per_s": round(steps * num_envs * n_agents / elapsed),
         "batch_steps": steps,
         "seconds": round(elapsed, 2),
+        "construct_s": round(construct, 3),
+        "first_reset_s": round(first_reset, 3),
         "peak_rss_mb": round(peak_rss_mb(), 1),
         "machine": f"{platform.machine()} {torch.get_num_threads()}t/{_cores()} cores",
         "torch": torch.__version__,
@@ -145,7 +152,7 @@ def main(argv: list[str] | None = None) -> None:
     sub = parser.add_subparsers(dest="what", required=True)
     env = sub.add_parser("env", help="environment steps/s with random actions")
     env.add_argument("--layout", nargs="+", default=["landmarks3", "landmarks6"])
-    env.add_argument("--num-envs", nargs="+", type=int, default=[64, 256])
+    env.add_argument("--num-envs", nargs="+", type=int, default=[64, 256, 1024, 4096])
     env.add_argument("--n-agents", type=int, default=2)
     env.add_argument("--seconds", type=float, default=3.0)
     env.add_argument("--stack", choices=["goals", "raw"], default="goals")

@@ -23,6 +23,11 @@ worlds being reset are used (and checked: finite, inside the room, no overlaps).
 
     env = LandmarksEnv("landmarks3", num_envs=1)
     td = env.place([[100.0, 200.0], [300.0, 200.0]], headings=[0.0, 3.14])
+
+An env can be deep-copied and pickled at any point of an episode (process-based collectors, vector envs): the
+copy rebuilds its pymunk spaces from the world's saved state and continues exactly as the original would, seeded
+spawns included (see :class:`~torchrl_decimsap.envs.world.LandmarksWorld`; saving rebuilds the original's spaces
+too, so that both continue alike).
 """
 
 from __future__ import annotations
