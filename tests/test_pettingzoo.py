@@ -410,10 +410,7 @@ def test_supersuit_vector_env():
     import cloudpickle
 
     env = _OneThenTheOther("landmarks3", seed=0, max_steps=40)
-    try:
-        cloudpickle.dumps(env)
-    except TypeError as e:  # concat_vec_envs_v1 copies the env with cloudpickle, even with num_cpus=0
-        pytest.xfail(f"the env does not pickle yet: {e}")
+    cloudpickle.dumps(env)  # concat_vec_envs_v1 copies the env with cloudpickle, even with num_cpus=0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         vec = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(ss.black_death_v3(env)), 2, num_cpus=0,
