@@ -2,6 +2,7 @@
 
 import torch
 from tensordict import TensorDict
+from torchrl.collectors import Collector
 
 from torchrl_decimsap import LandmarksEnv, goal_env
 from torchrl_decimsap.config import AlgorithmConfig
@@ -9,6 +10,8 @@ from torchrl_decimsap.learners import PPOLearner, make_actor, make_critic
 from torchrl_decimsap.learners.models import critic_features
 from torchrl_decimsap.learners.ppo import VALID, standardize
 from torchrl_decimsap.learners.recurrent import MultiAgentGRUCell, RecurrentNet
+
+from scripted import A, pin_spawn
 
 
 def test_standardize_ignores_the_steps_after_an_agent_ended():
@@ -20,6 +23,7 @@ def test_standardize_ignores_the_steps_after_an_agent_ended():
         v = out[..., n, :][valid[..., n, :]]
         assert abs(v.mean()) < 1e-5 and abs(v.std(unbiased=False) - 1) < 1e-4
     assert (out[~valid] == 0).all()
+    assert torch.equal(standardize(adv, valid.squeeze(-1)), out)  # the env's mask [..., N] as is
 
 
 def test_networks_are_per_agent():
@@ -48,6 +52,23 @@ def test_ctde_critic_inputs():
     assert torch.equal(local[:, 0, :19], obs[:, 0]) and torch.equal(local[:, 0, 28:], goal[:, 1])
 
 
+def test_the_loss_mask_is_the_envs_mask_true_on_each_agents_live_steps(monkeypatch):
+    env = goal_env(LandmarksEnv("landmarks3", num_envs=16, max_steps=10, seed=0), "gcg", seed=0)
+    pin_spawn(monkeypatch, env, [A[0], A[2]])  # goals 100, 001, 101 end on step 0, the others run on
+    actor = make_actor(19, 2, hidden=16)
+    collector = Collector(env, actor, frames_per_batch=16 * 30, total_frames=16 * 30)
+    batch = next(iter(collector))
+    collector.shutdown()
+    assert VALID == ("agents", "mask")
+    # what PPOLearner built before (~ the agent's done at the root of each transition) is the env's mask
+    assert torch.equal(batch[VALID], ~batch["agents", "done"].squeeze(-1))
+    ended = batch["next", "agents", "done"].squeeze(-1)
+    assert (~batch[VALID]).any() and (ended & batch[VALID] & ~batch["next", "done"]).any()  # early ends
+    # an agent's last step is live (it carries the reward); nothing is paid outside the live steps
+    assert (batch["next", "agents", "reward"].squeeze(-1)[~batch[VALID]] == 0).all()
+    assert (batch["next", "agents", "reward"].squeeze(-1)[batch[VALID] & ended] > 0).any()
+
+
 def test_ppo_ignores_finished_agents_steps():
     env = goal_env(LandmarksEnv("landmarks3", num_envs=4, max_steps=20, seed=0), "independent", seed=0)
     actor, critic = make_actor(19, 2, hidden=16), make_critic("ippo", 19, 2, 3, hidden=16)
@@ -56,10 +77,10 @@ def test_ppo_ignores_finished_agents_steps():
     with torch.no_grad():
         batch = env.rollout(16, actor, break_when_any_done=False)
         learner.loss.value_estimator(batch)
-    batch.set(VALID, torch.rand(4, 16, 2, 1, generator=torch.Generator().manual_seed(1)) > 0.5)
+    batch.set(VALID, torch.rand(4, 16, 2, generator=torch.Generator().manual_seed(1)) > 0.5)
     a = learner.loss(batch.clone())
     poisoned = batch.clone()
-    invalid = ~poisoned.get(VALID)
+    invalid = ~poisoned.get(VALID).unsqueeze(-1)
     poisoned.set("advantage", torch.where(invalid, torch.full_like(poisoned["advantage"], 1e3), poisoned["advantage"]))
     poisoned.set("value_target", torch.where(invalid, torch.full_like(poisoned["value_target"], 1e3),
                                              poisoned["value_target"]))

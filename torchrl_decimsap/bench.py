@@ -110,7 +110,7 @@ def bench_train(preset: str, iterations: int, overrides: list[str], threads: int
         c.coordinator.update(batch)
         training_measures(batch, c.goal_space)
         add_critic_inputs(cfg.algorithm.name, batch, c.actor)
-        c.learner.learn(batch, c.coordinator)
+        c.learner.learn(batch, c.ppo_generator)
         collector.update_policy_weights_()
         t1 = time.perf_counter()
         if i == 0:  # warm-up

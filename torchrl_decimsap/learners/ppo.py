@@ -6,7 +6,9 @@
   (``("agents", "reward" | "done" | "terminated")``), so an agent's return stops when its goal is achieved;
 - an agent's steps after its own episode ended (its actions were nulled) are masked out of every loss term
   through TorchRL's ``loss_mask_key``, as RLlib drops a finished agent's samples, and out of the advantage
-  standardisation (per batch and per agent, as RLlib standardises per batch);
+  standardisation (per batch and per agent, as RLlib standardises per batch) and the KL: the mask is the env's
+  own ``("agents", "mask")`` at the root of each transition (True on the agent's live steps, the step on which
+  it finishes included; :mod:`~torchrl_decimsap.transforms.goal_conditioning`);
 - optional adaptive KL penalty (the authors' RLlib setting: coefficient 0.2, target 0.01; x1.5 when the batch KL
   exceeds twice the target, x0.5 when under half of it), on top of the clipped objective.
 """
@@ -23,7 +25,8 @@ from .. import keys
 from ..config import AlgorithmConfig
 from .models import LOGITS, STATE_VALUE
 
-VALID = (keys.AGENTS, "valid")
+VALID = keys.AGENT_MASK
+"""The loss mask ``[..., N]``: the env's ``("agents", "mask")``, True on the agent's live steps."""
 ADVANTAGE = "advantage"
 LOG_PROB = (keys.AGENTS, "action_log_prob")
 
@@ -31,9 +34,13 @@ LOG_PROB = (keys.AGENTS, "action_log_prob")
 def standardize(advantage: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """Per agent (dim -2), zero mean and unit variance over the valid steps; invalid steps get 0.
 
+    ``valid``: ``[..., N]`` (the env's mask) or ``[..., N, 1]``, broadcast to ``advantage [..., N, 1]``.
+
     TorchRL's own normalisation would count the masked steps too: after an agent's end its advantages are
     about 0, and counting them shifts every real advantage upward, which drives the policy's entropy down.
     """
+    if valid.ndim < advantage.ndim:
+        valid = valid.unsqueeze(-1)
     valid = valid.expand_as(advantage).to(advantage.dtype)
     dims = [d for d in range(advantage.ndim) if d != advantage.ndim - 2]
     count = valid.sum(dims, keepdim=True).clamp(min=1)
@@ -95,10 +102,8 @@ class PPOLearner(nn.Module):
         with torch.no_grad():
             self.loss.value_estimator(batch, params=self.loss.critic_network_params.detach(),
                                       target_params=self.loss.target_critic_network_params)
-        valid = ~batch.get(keys.AGENT_DONE)  # the agent's own episode was still running
-        batch.set(VALID, valid)
-        if cfg.normalize_advantage:
-            batch.set(ADVANTAGE, standardize(batch.get(ADVANTAGE), valid))
+        if cfg.normalize_advantage:  # over the agents' live steps only
+            batch.set(ADVANTAGE, standardize(batch.get(ADVANTAGE), batch.get(VALID)))
         flat = batch.reshape(-1)
         n = flat.batch_size[0]
         sums: dict[str, float] = {}
@@ -137,5 +142,5 @@ class PPOLearner(nn.Module):
         """Exact KL(old || new) of the agents' action distributions, over the valid steps."""
         old = torch.distributions.Categorical(logits=mb.get(LOGITS))
         kl = torch.distributions.kl_divergence(old, self.loss.last_dist)
-        valid = mb.get(VALID).squeeze(-1)
+        valid = mb.get(VALID).reshape(kl.shape)
         return (kl * valid).sum() / valid.sum().clamp(min=1)

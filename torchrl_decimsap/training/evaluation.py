@@ -64,7 +64,7 @@ class CoordinatedEvaluator:
 
     def _run(self, policy, deterministic: bool, prefix: str) -> dict[str, float]:
         env, B, N = self.env, self.env.batch_size[0], self.n_agents
-        env.set_seed(self.seed)  # the same start states at every evaluation
+        env.base_env.set_seed(self.seed)  # the same start states at every evaluation (the goals are fixed)
         finished = torch.zeros(B, dtype=torch.bool)
         group_reward, length = torch.zeros(B), torch.zeros(B)
         success = torch.zeros(B, dtype=torch.bool)

@@ -39,11 +39,14 @@ class GoalCoordinator(Transform):
         strategy: a :class:`~torchrl_decimsap.coordination.CoordinationStrategy`.
         sampler: the agents' goal samplers (a :class:`~torchrl_decimsap.samplers.GoalSampler`, one row per agent).
         num_envs: number of worlds of the env it is attached to.
-        seed: seed of the coordinator's generator (leaders, messages, draws).
+        seed: seed of the coordinator's generator (leaders, messages, draws); ``env.set_seed(s)`` on the stack
+            reseeds it with ``stream_seed(s, "coordinator")`` (:func:`.goal_conditioning.seed_stack`).
 
     :meth:`make` builds one from names: ``GoalCoordinator.make("aligned", goal_space, n_agents=2,
     num_envs=64, target_alignment=0.5)``.
     """
+
+    seed_stream = "coordinator"
 
     def __init__(self, strategy: CoordinationStrategy, sampler: GoalSampler, num_envs: int, seed: int | None = None):
         super().__init__(in_keys=[], out_keys=[])
@@ -68,6 +71,10 @@ class GoalCoordinator(Transform):
         ``both_goals``, ``gcg``) with its keyword arguments, and sampler (``uniform``, ``learning_progress``)."""
         sampler_obj = make_sampler(sampler, n_agents, goal_space.n_goals, **(sampler_kwargs or {}))
         return cls(make_strategy(strategy, goal_space, n_agents, **strategy_kwargs), sampler_obj, num_envs, seed)
+
+    def set_seed(self, seed: int) -> None:
+        """Restart the coordinator's generator (leaders, messages, the samplers' draws) from ``seed``."""
+        self._rng.manual_seed(int(seed))
 
     @property
     def observe_other_goals(self) -> bool:
@@ -146,7 +153,9 @@ def goal_env(
 ) -> TransformedEnv:
     """``env`` (a :class:`~torchrl_decimsap.envs.LandmarksEnv`) + a :class:`GoalCoordinator` + a
     :class:`GoalConditioning` sharing one goal space; ``transform[0]`` is the coordinator. ``seed`` is the root
-    of the two transforms' separate random streams (:func:`~torchrl_decimsap.seeding.stream_seed`)."""
+    of the two transforms' separate random streams (:func:`~torchrl_decimsap.seeding.stream_seed`); the env's
+    spawns keep their own seed. ``env.set_seed(s)`` reseeds all three from ``s``
+    (:func:`~torchrl_decimsap.transforms.goal_conditioning.seed_stack`)."""
     base = env.base_env if isinstance(env, TransformedEnv) else env
     if isinstance(strategy, GoalCoordinator):
         coordinator = strategy

@@ -13,26 +13,75 @@ uniform draws with this transform's own generator, and it declares and writes ``
 
 The other worlds keep their goals. On every step the transform appends the goal (and with
 ``observe_other_goals=True`` the other agents' goals, the both-goals method) to ``("agents", "observation")``,
-computes each agent's own reward from the touches, marks it
-``("agents", "terminated")`` when its goal is achieved, replaces its later actions by the null action and ends
-the episode (root ``terminated``) once every agent is done.
+computes each agent's own reward from the touches, ends the agent's own episode when its goal is achieved,
+replaces its later actions by the null action and ends the world's episode once every agent is done.
 
-``("agents", "done")`` and ``("agents", "terminated")`` are declared as observations, not as done entries, so
-that TorchRL does not try to reset single agents; give them to the value estimator as ``done_key`` /
-``terminated_key`` to cut each agent's returns at its own end.
+**Per-agent ends** (SPEC 2 "Episodes"; DESIGN "Names on the wire", "One owner per piece of state"), declared as
+TorchRL's PettingZoo wrapper declares them with ``use_mask=True``:
+
+- ``("agents", "done" | "terminated" | "truncated")`` ``[B, N, 1]`` are done entries (``env.done_keys``):
+  ``terminated``: the agent achieved its goal; ``truncated``: the time limit cut its still running episode (on
+  that last step); ``done = terminated | truncated``. Once set they stay set until the world resets.
+- ``("agents", "mask")`` ``[B, N]`` bool, an observation: True while the agent's own episode runs, i.e.
+  ``~("agents", "done")`` of the same observation. At the root of a transition it marks the agent's *live*
+  steps: the step on which an agent finishes is live (root mask True, ``("next", "agents", "mask")`` False) and
+  carries its reward. Loss mask: the root mask; an agent's ends: ``("next", "agents", "done") & mask``.
+- Root ``done`` / ``terminated`` / ``truncated`` ``[B, 1]``: the world's episode ended (every agent done, or the
+  time limit). TorchRL resets a world on its root done only: a root done entry prevails over the nested ones
+  (``EnvBase.any_done``, ``_reset_check_done`` and ``_update_during_reset`` skip ``("agents", "_reset")``
+  under a root ``"_reset"``), so a finished agent is never reset alone. One TorchRL function reads every done
+  entry: a ``Collector``'s ``("collector", "traj_ids")`` starts a new id on each step after an agent's end;
+  split episodes on the root ``done``.
+
+**Seeding**: ``env.set_seed(s)`` on a ``TransformedEnv`` holding this transform seeds every random stream of the
+stack from ``s`` (:func:`seed_stack`) and returns the next seed as ``EnvBase.set_seed`` does, so that a
+``ParallelEnv`` gives each worker its own. ``env.base_env.set_seed(s)`` seeds the spawns alone, with ``s``.
 """
 
 from __future__ import annotations
 
 import torch
 from tensordict import TensorDictBase
+from torchrl._utils import seed_generator
 from torchrl.data import Categorical, Composite, Unbounded
+from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.transforms import Transform
 
 from .. import keys
 from ..goal_episodes import GoalEpisodes
 from ..goals import GoalSpace
-from ..seeding import make_generator
+from ..seeding import make_generator, stream_seed
+
+
+def seed_stack(env: TransformedEnv, seed: int | None = None, static_seed: bool = False) -> int | None:
+    """Seed every random stream of a goal stack from ``seed`` (module docstring "Seeding"; README "Random streams").
+
+    The base env's spawn generator gets ``stream_seed(seed, "spawn")`` and every transform with a ``seed_stream``
+    (GoalConditioning: ``"goals"``, GoalCoordinator: ``"coordinator"``) gets ``stream_seed(seed, seed_stream)``
+    through its ``set_seed``: the streams a training run derives from its root seed. ``seed=None`` draws the root
+    from torch's global generator. Returns what ``EnvBase.set_seed`` returns: the next seed in TorchRL's chain
+    (``seed`` itself with ``static_seed``).
+    """
+    root = int(torch.randint(0, 2**62, ())) if seed is None else int(seed)
+    env.base_env.set_seed(stream_seed(root, "spawn"))
+    pending = [env.transform]
+    while pending:  # the transforms of the stack, nested Composes included
+        t = pending.pop()
+        if isinstance(t, Compose):
+            pending.extend(t.transforms)
+        elif isinstance(getattr(t, "seed_stream", None), str):
+            t.set_seed(stream_seed(root, t.seed_stream))
+    return seed if seed is None or static_seed else seed_generator(seed)
+
+
+class _StackSeed:
+    """``env.set_seed`` of a goal stack: TorchRL's ``TransformedEnv.set_seed`` seeds its base env only."""
+
+    def __init__(self, env: TransformedEnv):
+        self.env = env
+
+    def __call__(self, seed: int | None = None, static_seed: bool = False) -> int | None:
+        return seed_stack(self.env, seed, static_seed)
 
 
 class GoalConditioning(Transform):
@@ -46,8 +95,10 @@ class GoalConditioning(Transform):
         goals: fixed goals for every episode: ``[N]`` or ``[B, N]`` indices or names, or multi-hot
             ``[N, L]`` / ``[B, N, L]``. ``None`` (default) draws them uniformly.
         observe_other_goals: also append the other agents' goals to each observation (both-goals).
-        seed: seed of the goal generator.
+        seed: seed of the goal generator (``env.set_seed(s)`` reseeds it with ``stream_seed(s, "goals")``).
     """
+
+    seed_stream = "goals"
 
     def __init__(
         self,
@@ -71,6 +122,20 @@ class GoalConditioning(Transform):
         """False when an earlier transform declares the goals (it owns and writes them; this one reads them)."""
 
     # ------------------------------------------------------------------------------------------ set-up
+    def set_container(self, container) -> None:
+        """Joining a ``TransformedEnv`` gives it :func:`seed_stack` as its ``set_seed`` (module docstring)."""
+        super().set_container(container)
+        env = container
+        while isinstance(env, Compose):  # not yet in an env while a Compose is being built
+            ref = env.__dict__.get("_container")
+            env = None if ref is None else ref()
+        if isinstance(env, TransformedEnv):
+            env.__dict__["set_seed"] = _StackSeed(env)
+
+    def set_seed(self, seed: int) -> None:
+        """Restart the goal generator (the uniform draws when this transform owns the goals) from ``seed``."""
+        self._rng.manual_seed(int(seed))
+
     def _setup(self, observation_spec: Composite) -> None:
         """Build the goal space and per-world state from the env's specs (first use only)."""
         if self.episodes is not None:
@@ -126,11 +191,21 @@ class GoalConditioning(Transform):
         if self.owns_goals:
             agents["goal"] = Unbounded((B, N, self.goal_space.n_landmarks), device=device)
             agents["goal_index"] = Categorical(self.goal_space.n_goals, shape=(B, N), device=device)
-        flag = dict(n=2, shape=(B, N, 1), dtype=torch.bool, device=device)
-        agents["done"] = Categorical(**flag)
-        agents["terminated"] = Categorical(**flag)
+        agents["mask"] = Categorical(n=2, shape=(B, N), dtype=torch.bool, device=device)
         agents["episode_reward"] = Unbounded((B, N, 1), device=device)
         return observation_spec
+
+    def transform_done_spec(self, done_spec: Composite) -> Composite:
+        """Adds the per-agent ``done``/``terminated``/``truncated`` ``[B, N, 1]`` (module docstring)."""
+        if self.episodes is None:
+            self._setup(self.parent.observation_spec)
+        B, N = self.episodes.num_envs, self.episodes.n_agents
+        flag = dict(n=2, shape=(B, N, 1), dtype=torch.bool, device=done_spec.device)
+        done_spec[keys.AGENTS] = Composite(
+            done=Categorical(**flag), terminated=Categorical(**flag), truncated=Categorical(**flag),
+            shape=(B, N), device=done_spec.device,
+        )
+        return done_spec
 
     # ------------------------------------------------------------------------------------------- reset
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
@@ -175,9 +250,12 @@ class GoalConditioning(Transform):
             td.set(keys.GOAL, self.goal_space.multi_hot(ep.goal_index).to(device))
             td.set(keys.GOAL_INDEX, ep.goal_index.clone().to(device))
         terminated = ep.done.unsqueeze(-1).to(device, copy=True)  # copies: the buffers change at the next reset
-        done = terminated if truncated is None else terminated | truncated.unsqueeze(-2)
+        cut = torch.zeros_like(terminated) if truncated is None else truncated.unsqueeze(-2) & ~terminated
+        done = terminated | cut
         td.set(keys.AGENT_TERMINATED, terminated)
-        td.set(keys.AGENT_DONE, done.expand_as(terminated).clone())
+        td.set(keys.AGENT_TRUNCATED, cut)
+        td.set(keys.AGENT_DONE, done)
+        td.set(keys.AGENT_MASK, ~done.squeeze(-1))
         td.set(keys.EPISODE_REWARD, ep.episode_reward.unsqueeze(-1).to(device, copy=True))
         return td
 
