@@ -1,6 +1,6 @@
 """TorchRL's own multi-agent PPO recipe (tutorials/sphinx-tutorials/multiagent_ppo.py) runs on the goal stack.
 
-``recipe`` is the README's snippet line for line (its sizes as arguments, the test's hook where the README
+``recipe`` is the README's snippet, call for call (its sizes as arguments, the test's hook where the README
 prints): the tutorial unchanged except for names (``Collector``, ``entropy_coeff``, ``action_spec_unbatched``,
 ``critic_network_params``, ``append_transform`` on the already transformed env, the env itself) and the action
 distribution (one categorical of 9 per agent from logits instead of a TanhNormal), without the tutorial's
