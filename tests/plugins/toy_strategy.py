@@ -17,7 +17,7 @@ class Fixed(CoordinationStrategy):
         self.goal = goal
         self.register_buffer("updates", torch.zeros((), dtype=torch.long))
 
-    def assign(self, count, sampler, generator):
+    def assign(self, count, sampler, generator, members=None):
         return no_messages(torch.full((count, self.n_agents), self.goal, dtype=torch.long))
 
     def update(self, episodes, generator=None):

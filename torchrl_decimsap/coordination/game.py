@@ -86,8 +86,9 @@ class GoalCoordinationGame(CoordinationStrategy):
         self.groups, self.epochs = int(groups), int(epochs)
         self.register_buffer("matrices", torch.zeros(n_agents, goal_space.n_goals, self.messages))
 
-    def assign(self, count: int, sampler: GoalSampler, generator: torch.Generator) -> Assignment:
-        N, G, M = self.n_agents, self.goal_space.n_goals, self.messages
+    def assign(self, count: int, sampler: GoalSampler, generator: torch.Generator,
+               members: torch.Tensor | None = None) -> Assignment:
+        N, G = self.n_agents, self.goal_space.n_goals
         leader = torch.randint(N, (count,), generator=generator)
         leader_goal = sampler.sample_for(leader, generator)
         rows = self.matrices[leader, leader_goal]  # [R, M]

@@ -49,8 +49,10 @@ class CoordinationStrategy(nn.Module, ABC):
         self.goal_space, self.n_agents = goal_space, n_agents
 
     @abstractmethod
-    def assign(self, count: int, sampler: GoalSampler, generator: torch.Generator) -> Assignment:
-        """Goals for ``count`` new episodes."""
+    def assign(self, count: int, sampler: GoalSampler, generator: torch.Generator,
+               members: torch.Tensor | None = None) -> Assignment:
+        """Goals for ``count`` new episodes. ``members`` (``[count, N]``, for populations: which member plays each
+        slot of each world) is None while the arena's slots are the members; the built-in strategies take None."""
 
     # Hooks the training loop calls (it never asks which strategy it runs). The acting state (what ``assign``
     # reads) lives in the module's buffers, so ``state_dict()`` carries it to a checkpoint or a collection worker.
@@ -79,14 +81,14 @@ class CoordinationStrategy(nn.Module, ABC):
 class Independent(CoordinationStrategy):
     """0 % aligned: autotelic agents sampling their goals independently."""
 
-    def assign(self, count, sampler, generator):
+    def assign(self, count, sampler, generator, members=None):
         return no_messages(sampler.sample(count, generator))
 
 
 class Centralized(CoordinationStrategy):
     """100 % aligned: a goal drawn for the episode and given to every agent."""
 
-    def assign(self, count, sampler, generator):
+    def assign(self, count, sampler, generator, members=None):
         return no_messages(self.centralized(count, sampler, generator))
 
 
@@ -119,7 +121,7 @@ class Aligned(CoordinationStrategy):
             raise ValueError(f"aligned: p must be in [0, 1], got {p}")
         self.p = float(p)
 
-    def assign(self, count, sampler, generator):
+    def assign(self, count, sampler, generator, members=None):
         independent = sampler.sample(count, generator)
         central = self.centralized(count, sampler, generator)
         together = torch.rand(count, generator=generator) < self.p
