@@ -32,3 +32,13 @@ def test_demo_writes_a_gif(tmp_path, capsys):
 def test_top_level_exports():
     for name in ("LandmarksEnv", "GoalSpace", "GoalConditioning", "parallel_env", "Layout", "register_layout"):
         assert hasattr(torchrl_decimsap, name)
+
+
+def test_the_training_benchmark_runs_at_a_tiny_size():
+    """Not a timed test: the benchmark's code paths (end to end, env alone, learner alone) still run."""
+    from torchrl_decimsap.bench import bench_train
+
+    out = bench_train("default", 1, ["env.num_envs=4", "algorithm.frames_per_batch=32",
+                                     "algorithm.minibatch_size=16", "algorithm.epochs=1", "model.hidden=8"])
+    for key in ("env_steps_per_s", "env_alone_steps_per_s", "learner_alone_steps_per_s", "fraction_of_min"):
+        assert out[key] > 0, key

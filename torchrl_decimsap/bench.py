@@ -15,7 +15,10 @@ Each configuration runs in its own subprocess so that its ``peak_rss_mb`` and ti
 
 ``train`` runs the real training loop (collection + coordinator update + PPO; no evaluation) for a few
 iterations after one warm-up iteration and reports end-to-end env steps/s, the share of time spent collecting,
-and the peak resident memory.
+and the peak resident memory; then, in the same process, the env alone (the same worlds and goal stack, random
+actions, through the same collector) and the learner alone (PPO epochs on one collected batch, again and again),
+and the end-to-end figure as a fraction of min(env alone, learner alone). ``--competitor`` adds a line with one
+CPU-bound process running beside it (started and stopped by the benchmark), as a fraction of the quiet figure.
 """
 
 from __future__ import annotations
@@ -121,15 +124,59 @@ def bench_train(preset: str, iterations: int, overrides: list[str], threads: int
         tick = time.perf_counter()
     collector.shutdown()
     elapsed = time.perf_counter() - start
+    env_alone = _env_alone(c.env, fpb, iterations)
+    fresh = Collector(c.env, c.policy, frames_per_batch=fpb, total_frames=fpb, auto_register_policy_transforms=False)
+    batch = next(iter(fresh))  # an unprocessed batch for the learner alone
+    fresh.shutdown()
+    learner_alone = _learner_alone(c, cfg, batch, iterations)
+    e2e = fpb * iterations / elapsed
     return {
         "bench": "train", "preset": preset, "overrides": overrides, "layout": cfg.env.layout,
         "algorithm": cfg.algorithm.name, "num_envs": cfg.env.num_envs, "frames_per_batch": fpb,
         "epochs": cfg.algorithm.epochs, "minibatch_size": cfg.algorithm.minibatch_size, "hidden": cfg.model.hidden,
-        "iterations": iterations, "env_steps_per_s": round(fpb * iterations / elapsed),
+        "iterations": iterations, "env_steps_per_s": round(e2e),
         "collect_share": round(collect / (collect + learn), 3), "seconds": round(elapsed, 1),
+        "env_alone_steps_per_s": round(env_alone), "learner_alone_steps_per_s": round(learner_alone),
+        "fraction_of_min": round(e2e / min(env_alone, learner_alone), 3),
         "peak_rss_mb": round(peak_rss_mb(), 1), "torch_threads": torch.get_num_threads(),
         "machine": f"{platform.machine()} {_cores()} cores", "torch": torch.__version__,
     }
+
+
+def _env_alone(env, frames_per_batch: int, iterations: int) -> float:
+    """Env steps/s of the training env stack with random actions, collected as in training."""
+    from torchrl.collectors import Collector
+
+    collector = Collector(env, None, frames_per_batch=frames_per_batch,
+                          total_frames=frames_per_batch * (iterations + 1))
+    for i, _ in enumerate(collector):
+        if i == 0:
+            start = time.perf_counter()
+    collector.shutdown()
+    return frames_per_batch * iterations / (time.perf_counter() - start)
+
+
+def _learner_alone(c, cfg, batch, iterations: int) -> float:
+    """Env steps/s the learner alone would allow: PPO epochs (and the coordinator update) on a collected batch."""
+    from .learners import add_critic_inputs
+
+    start = time.perf_counter()
+    for _ in range(iterations):
+        data = batch.clone()
+        c.coordinator.update(data)
+        add_critic_inputs(cfg.algorithm.name, data, c.actor)
+        c.learner.learn(data, c.ppo_generator)
+    return batch.numel() * iterations / (time.perf_counter() - start)
+
+
+def _with_competitor(code: str) -> str:
+    """Run ``code`` (a benchmark) with one CPU-bound process beside it."""
+    competitor = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        return _subprocess_json(code)
+    finally:
+        competitor.kill()
+        competitor.wait()
 
 
 def _subprocess_json(code: str) -> str:
@@ -162,6 +209,8 @@ def main(argv: list[str] | None = None) -> None:
     tr.add_argument("--iterations", type=int, default=None, help="timed iterations (default 8; paper preset 2)")
     tr.add_argument("--override", nargs="*", default=[], help="Hydra overrides, e.g. env.num_envs=256")
     tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    tr.add_argument("--competitor", action="store_true",
+                    help="also run end to end with one CPU-bound process beside it")
     args = parser.parse_args(argv)
 
     if args.what == "train":
@@ -169,7 +218,13 @@ def main(argv: list[str] | None = None) -> None:
             iters = args.iterations or (2 if preset == "paper" else 8)
             code = ("import json; from torchrl_decimsap.bench import bench_train; "
                     f"print(json.dumps(bench_train({preset!r}, {iters}, {args.override!r}, {args.threads})))")
-            print(_subprocess_json(code), flush=True)
+            quiet = _subprocess_json(code)
+            print(quiet, flush=True)
+            if args.competitor:
+                shared = json.loads(_with_competitor(code))
+                shared["competitor"] = "one CPU-bound process"
+                shared["fraction_of_quiet"] = round(shared["env_steps_per_s"] / json.loads(quiet)["env_steps_per_s"], 3)
+                print(json.dumps(shared), flush=True)
         return
 
     if args.what == "env":
