@@ -283,3 +283,15 @@ def test_parallel_env_workers_get_their_own_seeds():
         assert not torch.equal(td["agents", "position"][0], td["agents", "position"][1])
     finally:
         env.close()
+
+
+def test_a_wrong_shape_action_is_refused_clearly_through_the_stack():
+    from torchrl.envs import TransformedEnv
+
+    from torchrl_decimsap import GoalConditioning, LandmarksEnv
+
+    env = TransformedEnv(LandmarksEnv("landmarks3", num_envs=2), GoalConditioning())
+    td = env.reset()
+    td["agents", "action"] = torch.zeros(2, 2, 9, dtype=torch.long)  # one-hot-shaped
+    with pytest.raises(ValueError, match=r"has shape \(2, 2, 9\); expected one action index per agent"):
+        env.step(td)

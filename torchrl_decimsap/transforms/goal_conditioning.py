@@ -227,7 +227,11 @@ class GoalConditioning(Transform):
     # -------------------------------------------------------------------------------------------- step
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get(keys.ACTION)
-        nulled = self.episodes.null_finished(action.cpu().reshape(self.episodes.done.shape))
+        B, N = self.episodes.done.shape
+        if action.numel() != B * N:  # the env would say so too, but the reshape below fails first
+            raise ValueError(f"('agents', 'action') has shape {tuple(action.shape)}; expected one action index per "
+                             f"agent, shape [{B}, {N}] or [{B}, {N}, 1] (one-hot actions: pass action.argmax(-1))")
+        nulled = self.episodes.null_finished(action.cpu().reshape(B, N))
         tensordict.set(keys.ACTION, nulled.reshape(action.shape).to(action.device))
         return tensordict
 
