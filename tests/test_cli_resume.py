@@ -70,10 +70,10 @@ def test_a_killed_run_resumes_in_its_own_directory(tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     assert runs() == [run_dir]  # the same directory, no new one
     assert_complete(run_dir, 100, 3200)
-    kept = min(r["iteration"] for r in rows(run_dir)[len(cut):]) - 1  # rows up to the checkpoint are kept as they were
-    assert rows(run_dir)[:kept] == cut[:kept] and kept >= 6 - 2
     records = json.loads((run_dir / "provenance.json").read_text())
-    assert len(records) == 2 and records[1]["resumed_at_iteration"] == kept
+    kept = records[1]["resumed_at_iteration"]  # the checkpoint's iteration (every 2): rows up to it are kept as
+    assert len(records) == 2 and len(cut) - 2 <= kept <= len(cut)  # they were, later ones were recomputed once
+    assert rows(run_dir)[:kept] == cut[:kept]
     # nothing left to resume: an error, not a silent new run
     again = subprocess.run([sys.executable, "-m", "torchrl_decimsap.train", *args, "resume=true"], cwd=tmp_path,
                            env=ENV, capture_output=True, text=True, timeout=120)
