@@ -79,6 +79,14 @@ def check_fields(section, prefix: str = "") -> None:
         check(prefix)
 
 
+def flatten(mapping: dict, prefix: str = "") -> dict:
+    """``{"a": {"b": 1}}`` -> ``{"a.b": 1}``: a config as dotted keys (for comparing, logging and naming runs)."""
+    out = {}
+    for key, value in mapping.items():
+        out.update(flatten(value, f"{prefix}{key}.") if isinstance(value, dict) else {f"{prefix}{key}": value})
+    return out
+
+
 def _object_type(node):
     """The dataclass a typed DictConfig node holds (e.g. the chosen strategy's config), or None."""
     from omegaconf import DictConfig, OmegaConf
@@ -103,4 +111,4 @@ def unknown_keys(node, schema, prefix: str = "") -> list[str]:
     return bad
 
 
-__all__ = ["ConfigError", "check_fields", "setting", "unknown_keys"]
+__all__ = ["ConfigError", "check_fields", "flatten", "setting", "unknown_keys"]

@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from ..training.logging import read_metrics
+from ..validation import flatten
 
 FIELDS = {  # short names of config keys (any other key is named by its dotted path, e.g. coordinator.alpha)
     "coordinator": ("coordinator", "strategy"), "algorithm": ("algorithm", "name"), "model": ("model", "name"),
@@ -29,13 +30,6 @@ NOT_A_METHOD = ("seed", "run_dir", "resume", "overwrite", "progress", "threads",
 """Keys (or sections) that never tell methods apart."""
 
 
-def _flat(config: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in config.items():
-        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
-    return out
-
-
 def _key_path(field: str) -> tuple:
     return FIELDS.get(field) or tuple(field.split("."))
 
@@ -47,7 +41,7 @@ def known_keys() -> set[str]:
     from ..config import TrainConfig
     from ..coordination import STRATEGY_CONFIGS
 
-    keys = set(_flat(asdict(TrainConfig()))) | set(FIELDS)
+    keys = set(flatten(asdict(TrainConfig()))) | set(FIELDS)
     keys |= {f"coordinator.{f.name}" for cls in STRATEGY_CONFIGS.values() for f in fields(cls)}
     return keys
 
@@ -55,7 +49,7 @@ def known_keys() -> set[str]:
 def method_keys(configs: list[dict]) -> list[str]:
     """The config keys whose values differ between runs (seed and bookkeeping aside), short names first. A key
     only some runs have (a strategy's own parameter) counts when its values differ among the runs that have it."""
-    flats = [_flat(c) for c in configs]
+    flats = [flatten(c) for c in configs]
     alias = {".".join(p): f for f, p in FIELDS.items()}
     out = []
     for key in sorted({k for f in flats for k in f}, key=lambda k: (k not in alias, k)):

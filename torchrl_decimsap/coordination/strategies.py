@@ -168,8 +168,8 @@ class StrategyConfig:
 
     def build(self, goal_space: GoalSpace, n_agents: int, learner=None) -> CoordinationStrategy:
         """The strategy; ``learner`` (the algorithm config) is given by the training app, for strategies whose
-        schedule follows it."""
-        raise NotImplementedError
+        schedule follows it. Every strategy config defines it (this base only types the config node)."""
+        raise NotImplementedError(f"{type(self).__name__} must define build(goal_space, n_agents, learner=None)")
 
 
 @dataclass

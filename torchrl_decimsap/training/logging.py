@@ -14,6 +14,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from ..config import TrainConfig
+from ..validation import flatten
 from .provenance import summary_fields
 
 
@@ -28,11 +29,7 @@ def run_name(cfg: TrainConfig) -> str:
 
 def hyperparameters(cfg: TrainConfig, record: dict | None = None) -> dict:
     """The composed config flattened to ``section.key`` names, with the provenance fields."""
-    def flat(d, prefix=""):
-        for k, v in d.items():
-            yield from flat(v, f"{prefix}{k}.") if isinstance(v, dict) else [(f"{prefix}{k}", v)]
-
-    out = dict(flat(asdict(cfg)))
+    out = flatten(asdict(cfg))
     if record is not None:
         out.update(summary_fields(record))
     return out

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from ..config import ConfigError, TrainConfig
+from ..validation import flatten
 
 CONFIG, METRICS, CHECKPOINT, SUMMARY, PROVENANCE = (
     "config.yaml", "metrics.jsonl", "checkpoint.pt", "summary.json", "provenance.json")
@@ -51,19 +52,9 @@ def run_state(run_dir: str | Path) -> str:
     return "empty"
 
 
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
 def config_differences(stored: TrainConfig, new: TrainConfig) -> list[str]:
     """``"key: stored -> new"`` for every key that a resume may not change (see :data:`FREE_KEYS`)."""
-    a, b = _flat(asdict(stored)), _flat(asdict(new))
+    a, b = flatten(asdict(stored)), flatten(asdict(new))
     out = []
     for key in sorted(set(a) | set(b)):
         if key.split(".")[0] in FREE_KEYS or a.get(key) == b.get(key):
