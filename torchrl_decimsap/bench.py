@@ -91,54 +91,60 @@ TRAIN_PRESETS = {"default": [], "paper": ["algorithm=ippo_paper"]}
 
 
 def bench_train(preset: str, iterations: int, overrides: list[str], threads: int = 0) -> dict:
-    """End-to-end training throughput of one configuration in this process."""
+    """End-to-end training throughput of one configuration, collected as a run collects
+    (``collector.workers`` worker processes one batch ahead, or in this process with 0)."""
 
     from .hydra_config import compose_config
     from .learners import add_critic_inputs
     from .measures import training_measures
     from .training import build
+    from .training.collection import make_collection
     from torchrl.collectors import Collector
 
-    if threads:
-        torch.set_num_threads(threads)
-    cfg = compose_config(TRAIN_PRESETS[preset] + ["logger=none", "progress=false"] + overrides)
+    cfg = compose_config(TRAIN_PRESETS[preset] + ["logger=none", "progress=false"] + overrides
+                         + ([f"threads={threads}"] if threads else []))
+    if cfg.threads > 0:
+        torch.set_num_threads(cfg.threads)
     c = build(cfg)
     fpb = cfg.algorithm.frames_per_batch
-    collector = Collector(c.env, c.policy, frames_per_batch=fpb, total_frames=fpb * (iterations + 1),
-                          auto_register_policy_transforms=False)
-    collect = learn = 0.0
+    collection = make_collection(cfg, c, fpb * (iterations + 1))
+    wait = learn = 0.0
     tick = time.perf_counter()
-    for i, batch in enumerate(collector):
-        t0 = time.perf_counter()
-        c.coordinator.update(batch)
-        training_measures(batch, c.goal_space)
-        add_critic_inputs(cfg.algorithm.name, batch, c.actor)
-        c.learner.learn(batch, c.ppo_generator)
-        collector.update_policy_weights_()
-        t1 = time.perf_counter()
-        if i == 0:  # warm-up
-            start = t1
-        else:
-            collect += t0 - tick
-            learn += t1 - t0
-        tick = time.perf_counter()
-    collector.shutdown()
-    elapsed = time.perf_counter() - start
+    try:
+        for i, batch in enumerate(collection):
+            t0 = time.perf_counter()
+            c.coordinator.update(batch)
+            training_measures(batch, c.goal_space)
+            add_critic_inputs(cfg.algorithm.name, batch, c.actor)
+            c.learner.learn(batch, c.ppo_generator)
+            t1 = time.perf_counter()
+            if i == 0:  # warm-up (and the workers' start)
+                start = t1
+            else:
+                wait += t0 - tick
+                learn += t1 - t0
+            tick = time.perf_counter()
+        elapsed = time.perf_counter() - start
+        worker_rss = [s.get("peak_rss_mb", 0.0) for s in getattr(collection, "stats", [])]
+    finally:
+        collection.shutdown()
     env_alone = _env_alone(c.env, fpb, iterations)
     fresh = Collector(c.env, c.policy, frames_per_batch=fpb, total_frames=fpb, auto_register_policy_transforms=False)
     batch = next(iter(fresh))  # an unprocessed batch for the learner alone
     fresh.shutdown()
     learner_alone = _learner_alone(c, cfg, batch, iterations)
     e2e = fpb * iterations / elapsed
+    learner_rss = peak_rss_mb()
     return {
         "bench": "train", "preset": preset, "overrides": overrides, "layout": cfg.env.layout,
         "algorithm": cfg.algorithm.name, "num_envs": cfg.env.num_envs, "frames_per_batch": fpb,
         "epochs": cfg.algorithm.epochs, "minibatch_size": cfg.algorithm.minibatch_size, "hidden": cfg.model.hidden,
-        "iterations": iterations, "env_steps_per_s": round(e2e),
-        "collect_share": round(collect / (collect + learn), 3), "seconds": round(elapsed, 1),
+        "workers": cfg.collector.workers, "iterations": iterations, "env_steps_per_s": round(e2e),
+        "wait_share": round(wait / (wait + learn), 3), "seconds": round(elapsed, 1),
         "env_alone_steps_per_s": round(env_alone), "learner_alone_steps_per_s": round(learner_alone),
         "fraction_of_min": round(e2e / min(env_alone, learner_alone), 3),
-        "peak_rss_mb": round(peak_rss_mb(), 1), "torch_threads": torch.get_num_threads(),
+        "peak_rss_mb": round(learner_rss + sum(worker_rss), 1), "peak_rss_mb_learner": round(learner_rss, 1),
+        "peak_rss_mb_workers": [round(r, 1) for r in worker_rss], "torch_threads": torch.get_num_threads(),
         "machine": f"{platform.machine()} {_cores()} cores", "torch": torch.__version__,
     }
 
@@ -208,7 +214,8 @@ def main(argv: list[str] | None = None) -> None:
     tr.add_argument("--preset", nargs="+", choices=sorted(TRAIN_PRESETS), default=["default", "paper"])
     tr.add_argument("--iterations", type=int, default=None, help="timed iterations (default 8; paper preset 2)")
     tr.add_argument("--override", nargs="*", default=[], help="Hydra overrides, e.g. env.num_envs=256")
-    tr.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    tr.add_argument("--threads", type=int, default=0,
+                    help="torch threads of the learner and of each worker (default: the config's, 1)")
     tr.add_argument("--competitor", action="store_true",
                     help="also run end to end with one CPU-bound process beside it")
     args = parser.parse_args(argv)

@@ -89,6 +89,14 @@ class ModelConfig:
 
 
 @dataclass
+class CollectorConfig:
+    workers: int = setting(1, ge=0)
+    """Collection worker processes (:mod:`torchrl_decimsap.training.collection`); ``env.num_envs`` worlds are
+    split evenly over them, and each batch is collected while the learner learns from the previous one, with
+    weights and coordinator state one update old. 0: collect in the learner's process, one after the other."""
+
+
+@dataclass
 class LoggerConfig:
     name: str = setting("csv", choices=LOGGERS)
     project: str = "torchrl_decimsap"
@@ -107,6 +115,7 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
     beta: float = setting(2.0, gt=0.0)
     seed: int = setting(0, ge=0, le=SEED_LIMIT)
     total_frames: int = setting(15_000_000, ge=1)
@@ -118,8 +127,9 @@ class TrainConfig:
     eval_deterministic: bool = False
     checkpoint_every: int = setting(10, ge=1)
     device: str = setting("cpu", pattern=r"cpu|cuda(:\d+)?|mps")
-    threads: int = setting(0, ge=0)
-    """torch threads (0: leave torch's default)."""
+    threads: int = setting(1, ge=0)
+    """torch intra-op threads of the learner and of each collection worker (0: torch's default, one per core,
+    which collapses when other processes share the cores)."""
     run_dir: str | None = None
     """Where outputs go; under Hydra, its run directory."""
     resume: bool = False
@@ -135,6 +145,10 @@ class TrainConfig:
         if a.frames_per_batch % self.env.num_envs:
             raise ConfigError(f"algorithm.frames_per_batch={a.frames_per_batch} must be a multiple of env.num_envs="
                               f"{self.env.num_envs} (each batch is the same number of steps of every world)")
+        workers = self.collector.workers
+        if workers and self.env.num_envs % workers:
+            raise ConfigError(f"env.num_envs={self.env.num_envs} must be a multiple of collector.workers={workers} "
+                              f"(the worlds are split evenly over the workers)")
         _check_pieces(self)
 
 
@@ -167,5 +181,5 @@ def validate(cfg: TrainConfig) -> TrainConfig:
     return cfg
 
 
-__all__ = ["AlgorithmConfig", "ConfigError", "EnvConfig", "LoggerConfig", "ModelConfig",
+__all__ = ["AlgorithmConfig", "CollectorConfig", "ConfigError", "EnvConfig", "LoggerConfig", "ModelConfig",
            "SamplerConfig", "TrainConfig", "validate"]

@@ -54,6 +54,22 @@ BUILT_IN = ("independent", "aligned", "centralized", "both_goals", "gcg")
 """Strategies with a yaml of their own in ``conf/coordinator/``."""
 
 
+def local_jobs(workers: int, threads: int, cores: int | None = None) -> int:
+    """How many runs the local sweep launcher runs side by side (``hydra.launcher.n_jobs``): the cores divided
+    by the processes of a run (the learner and its ``collector.workers``) times their ``threads`` (0: torch's
+    default, one per core), at least 1."""
+    import os
+
+    if not cores:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    per_thread = int(threads) if int(threads) > 0 else cores
+    return max(1, cores // ((1 + int(workers)) * per_thread))
+
+
+if not OmegaConf.has_resolver("decimsap_local_jobs"):
+    OmegaConf.register_new_resolver("decimsap_local_jobs", local_jobs)
+
+
 def register_configs() -> None:
     """Store the schemas in Hydra's ConfigStore (idempotent; done on import of this module and by
     :func:`~torchrl_decimsap.coordination.register_strategy`).

@@ -18,12 +18,17 @@ training env's start positions; goals: GoalConditioning's own draws; coordinator
 ppo: the minibatch order; evaluation: the evaluation env's start positions and its action draws."""
 
 
-def stream_seed(seed: int, stream: str) -> int:
-    """The seed of ``stream`` (one of :data:`STREAMS`) derived from the root ``seed`` (a 63-bit integer)."""
+def stream_seed(seed: int, stream: str, worker: int | None = None) -> int:
+    """The seed of ``stream`` (one of :data:`STREAMS`) derived from the root ``seed`` (a 63-bit integer).
+
+    ``worker`` (0, 1, ...): the same stream of one collection worker process
+    (:mod:`torchrl_decimsap.training.collection`), independent of every other worker's and of the in-process one.
+    """
     if stream not in STREAMS:
         raise ValueError(f"unknown random stream {stream!r}; allowed: {list(STREAMS)}")
     key = zlib.crc32(stream.encode())
-    state = np.random.SeedSequence(int(seed), spawn_key=(key,)).generate_state(2, np.uint32)
+    spawn_key = (key,) if worker is None else (key, int(worker) + 1)
+    state = np.random.SeedSequence(int(seed), spawn_key=spawn_key).generate_state(2, np.uint32)
     return int((int(state[0]) << 32 | int(state[1])) & (2**63 - 1))
 
 

@@ -41,28 +41,41 @@ class Components:
     """PPO's minibatch order."""
 
 
-def build(cfg: TrainConfig, num_envs: int | None = None) -> Components:
-    """Every piece of a run from its config; raises before any file is written when something is wrong.
+@dataclass
+class Collection:
+    """What collects a run's training data: its env stack (with the coordinator inside) and its policy."""
+    env: object
+    coordinator: GoalCoordinator
+    actor: torch.nn.Module
+    critic: torch.nn.Module
+    policy: torch.nn.Module
 
-    ``num_envs`` replaces ``env.num_envs`` (e.g. 1 to load a trained policy cheaply).
+
+def build_collection(cfg: TrainConfig, num_envs: int, worker: int | None = None, strategy=None,
+                     sampler=None) -> Collection:
+    """The env stack and the networks of a run with ``num_envs`` worlds.
+
+    ``worker``: build the pieces of that collection worker (its own spawn, goal and coordinator streams); the
+    caller seeds torch's generator. ``strategy`` and ``sampler``: use these objects (e.g. sent to a worker
+    process) instead of building them from the config.
     """
-    validate(cfg)
-    seed = lambda stream: stream_seed(cfg.seed, stream)  # noqa: E731
-    torch.manual_seed(seed("init"))
+    seed = lambda stream: stream_seed(cfg.seed, stream, worker)  # noqa: E731
     e = cfg.env
-    B = num_envs or e.num_envs
-    base = LandmarksEnv(e.layout, num_envs=B, n_agents=e.n_agents, max_steps=e.max_steps, device=cfg.device,
-                        seed=seed("spawn"))
-    goal_space = GoalSpace(base.n_landmarks, beta=cfg.beta, goal_set=e.goal_set)
-    strategy = cfg.coordinator.build(goal_space, e.n_agents, learner=cfg.algorithm)
-    sampler = make_sampler(cfg.sampler.name, e.n_agents, goal_space.n_goals, **cfg.sampler.kwargs())
-    coordinator = GoalCoordinator(strategy, sampler, B, seed=seed("coordinator"))
+    base = LandmarksEnv(e.layout, num_envs=num_envs, n_agents=e.n_agents, max_steps=e.max_steps,
+                        device=cfg.device, seed=seed("spawn"))
+    goal_space = strategy.goal_space if strategy is not None else GoalSpace(base.n_landmarks, beta=cfg.beta,
+                                                                             goal_set=e.goal_set)
+    if strategy is None:
+        strategy = cfg.coordinator.build(goal_space, e.n_agents, learner=cfg.algorithm)
+    if sampler is None:
+        sampler = make_sampler(cfg.sampler.name, e.n_agents, goal_space.n_goals, **cfg.sampler.kwargs())
+    coordinator = GoalCoordinator(strategy, sampler, num_envs, seed=seed("coordinator"))
     env = goal_env(base, coordinator)
     env.transform[1]._rng.manual_seed(seed("goals"))
     m, recurrent = cfg.model, cfg.model.name == "gru"
     if recurrent:  # hidden states travel with the data, zeroed at every reset
         env.append_transform(InitTracker())
-        env.append_transform(recurrent_primers(B, e.n_agents, m.hidden))
+        env.append_transform(recurrent_primers(num_envs, e.n_agents, m.hidden))
     obs_dim = env.observation_spec[keys.OBSERVATION].shape[-1]
     actor = make_actor(obs_dim, e.n_agents, m.hidden, m.layers, m.activation, cfg.device, m.name)
     critic = make_critic(cfg.algorithm.name, obs_dim, e.n_agents, base.n_landmarks, m.hidden, m.layers,
@@ -71,12 +84,26 @@ def build(cfg: TrainConfig, num_envs: int | None = None) -> Components:
     if recurrent:  # the critic runs during collection too, so that its hidden state is carried
         features = critic_input_module(cfg.algorithm.name)
         policy = TensorDictSequential(actor, *([features] if features else []), critic)
-    learner = PPOLearner(cfg.algorithm, actor, critic)
-    evaluator = CoordinatedEvaluator(e.layout, e.n_agents, goal_space, cfg.eval_episodes, e.max_steps,
-                                     coordinator.observe_other_goals, seed=seed("evaluation"), device=cfg.device,
-                                     recurrent_hidden=m.hidden if recurrent else 0)
+    return Collection(env, coordinator, actor, critic, policy)
+
+
+def build(cfg: TrainConfig, num_envs: int | None = None) -> Components:
+    """Every piece of a run from its config; raises before any file is written when something is wrong.
+
+    ``num_envs`` replaces ``env.num_envs`` (e.g. 1 to load a trained policy cheaply).
+    """
+    validate(cfg)
+    seed = lambda stream: stream_seed(cfg.seed, stream)  # noqa: E731
+    torch.manual_seed(seed("init"))
+    e, m = cfg.env, cfg.model
+    col = build_collection(cfg, num_envs or e.num_envs)
+    learner = PPOLearner(cfg.algorithm, col.actor, col.critic)
+    evaluator = CoordinatedEvaluator(e.layout, e.n_agents, col.coordinator.goal_space, cfg.eval_episodes,
+                                     e.max_steps, col.coordinator.observe_other_goals, seed=seed("evaluation"),
+                                     device=cfg.device, recurrent_hidden=m.hidden if m.name == "gru" else 0)
     ppo_generator = torch.Generator().manual_seed(seed("ppo"))
-    return Components(env, coordinator, actor, critic, learner, evaluator, goal_space, policy, ppo_generator)
+    return Components(col.env, col.coordinator, col.actor, col.critic, learner, evaluator,
+                      col.coordinator.goal_space, col.policy, ppo_generator)
 
 
 def rng_state(c: Components) -> dict:
@@ -117,10 +144,9 @@ def load_run(run_dir: str | Path, num_envs: int | None = 1) -> Components:
     c.learner.load_state_dict(state["learner"])
     learned = state["coordinator"]
     if num_envs is not None and num_envs != cfg.env.num_envs:  # per-world buffers of another shape: keep the
-        per_world = ("goal_index", "message", "is_leader")     # learned state (matrices, samplers) only
-        learned = {k: v for k, v in learned.items() if k not in per_world}
+        learned = {k: v for k, v in learned.items() if k not in GoalCoordinator.PER_WORLD}  # learned state only
     c.coordinator.load_state_dict(learned, strict=False)
     return c
 
 
-__all__ = ["Components", "build", "load_policy", "load_run", "rng_state", "set_rng_state"]
+__all__ = ["Collection", "Components", "build", "build_collection", "load_policy", "load_run", "rng_state", "set_rng_state"]

@@ -1,6 +1,7 @@
 """The training loop, in the order of the paper's Algorithm 1 (SPEC.md sections 4-7).
 
-    collect a batch (TorchRL Collector; goals handed out by the coordinator at every reset)
+    collect a batch (TorchRL Collector, in worker processes one batch ahead: .collection; goals handed out by
+                     the coordinator at every reset)
     -> coordinator.update(batch)        the game's matrices and the agents' samplers learn
     -> advantages (MultiAgentGAE) -> PPO epochs (per agent, own rewards)
     -> every few iterations: the coordinated evaluation
@@ -28,13 +29,13 @@ from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
-from torchrl.collectors import Collector
 from tqdm import tqdm
 
 from ..config import TrainConfig, validate
 from ..learners import add_critic_inputs
 from ..measures import training_measures
 from .checkpoint import load_checkpoint, save_checkpoint
+from .collection import make_collection
 from .components import Components, build, rng_state, set_rng_state
 from .logging import MetricsLog, read_metrics, write_metrics
 from .provenance import record_start
@@ -101,7 +102,8 @@ def train(cfg: TrainConfig) -> dict:
               f"see {run_dir / 'provenance.json'}")
     log = MetricsLog(run_dir, cfg, record)
     try:
-        _loop(cfg, c, run_dir, log, iteration, frames, wall, snapshots)
+        _loop(cfg, c, run_dir, log, iteration, frames, wall, snapshots,
+              worker_rng=state["rng"].get("workers") if state is not None else None)
     finally:
         log.close()
     return finish(run_dir, cfg, c, snapshots)
@@ -117,18 +119,16 @@ def _with_budget(run_dir: Path, cfg: TrainConfig) -> TrainConfig:
 
 
 def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, iteration: int, frames: int,
-          wall: float, snapshots: dict) -> None:
+          wall: float, snapshots: dict, worker_rng: list | None = None) -> None:
     strategy = c.coordinator.strategy
     remaining = cfg.total_frames - frames
     if remaining <= 0:
         return
-    collector = Collector(c.env, c.policy, frames_per_batch=cfg.algorithm.frames_per_batch,
-                          total_frames=max(remaining, cfg.algorithm.frames_per_batch),
-                          auto_register_policy_transforms=False)
+    collection = make_collection(cfg, c, remaining, worker_rng)
     bar = tqdm(total=cfg.total_frames, initial=frames, unit="fr", disable=not cfg.progress, dynamic_ncols=True)
     last_eval, start = {}, time.perf_counter() - wall
     try:
-        for batch in collector:
+        for batch in collection:
             iteration += 1
             frames += batch.numel()
             row = {"iteration": iteration, "frames": frames}
@@ -136,7 +136,6 @@ def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, itera
             row.update(training_measures(batch, c.goal_space))
             add_critic_inputs(cfg.algorithm.name, batch, c.actor)
             row.update(c.learner.learn(batch, c.ppo_generator))
-            collector.update_policy_weights_()
             last = frames >= cfg.total_frames
             if iteration % cfg.eval_every == 0 or last:
                 last_eval = c.evaluator.run(c.actor, cfg.eval_deterministic)
@@ -156,7 +155,8 @@ def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, itera
                 save_checkpoint(run_dir, {
                     "iteration": iteration, "frames": frames, "wall_time_s": row["wall_time_s"],
                     "learner": c.learner.state_dict(), "optimizer": c.learner.optimizer.state_dict(),
-                    "coordinator": c.coordinator.state_dict(), "rng": rng_state(c), "snapshots": snapshots,
+                    "coordinator": c.coordinator.state_dict(), "snapshots": snapshots,
+                    "rng": {**rng_state(c), "workers": collection.rng_states()},
                 })
                 if snapshots["snapshots"]:
                     torch.save(snapshots, run_dir / "snapshots.pt")
@@ -164,7 +164,7 @@ def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, itera
                 break
     finally:
         bar.close()
-        collector.shutdown()
+        collection.shutdown()
 
 
 def finish(run_dir: Path, cfg: TrainConfig, c: Components, snapshots: dict) -> dict:

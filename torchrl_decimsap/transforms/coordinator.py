@@ -47,6 +47,8 @@ class GoalCoordinator(Transform):
     """
 
     seed_stream = "coordinator"
+    PER_WORLD = ("goal_index", "message", "is_leader")
+    """Buffers of the worlds' current episodes (everything else in the state dict is learned, or the generator)."""
 
     def __init__(self, strategy: CoordinationStrategy, sampler: GoalSampler, num_envs: int, seed: int | None = None):
         super().__init__(in_keys=[], out_keys=[])
@@ -133,6 +135,16 @@ class GoalCoordinator(Transform):
         return self.strategy.measures()
 
     # ------------------------------------------------------------------------------------- checkpoints
+    def learned_state(self) -> dict:
+        """What the coordinator has learned (the strategy's state, e.g. the game's matrices, and the samplers'
+        statistics), without the per-world buffers and the generator: what a collection worker needs."""
+        return {k: v for k, v in self.state_dict().items() if k not in self.PER_WORLD and k != "_extra_state"}
+
+    def load_learned_state(self, state: dict) -> None:
+        """Take over :meth:`learned_state` of another coordinator (any number of worlds); keeps this one's
+        worlds and generator."""
+        self.load_state_dict(state, strict=False)
+
     def get_extra_state(self) -> dict:
         return {"rng": self._rng.get_state()}
 

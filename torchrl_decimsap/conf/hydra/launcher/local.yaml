@@ -1,6 +1,8 @@
-# Local sweeps: Hydra's joblib launcher, runs side by side in processes sized to this 2-core machine
-# (each preset sets threads=1). Raise n_jobs on a bigger machine: hydra.launcher.n_jobs=8
+# Local sweeps: Hydra's joblib launcher, runs side by side in processes. n_jobs is sized to the cores: cores //
+# ((1 + collector.workers) * threads) (torchrl_decimsap.hydra_config.local_jobs), so that the runs' learners and
+# collection workers never oversubscribe the machine (2 cores, 1 worker, 1 thread: one run at a time).
+# Set it by hand to override: hydra.launcher.n_jobs=8
 defaults:
   - joblib
 
-n_jobs: 2
+n_jobs: ${decimsap_local_jobs:${collector.workers},${threads}}
