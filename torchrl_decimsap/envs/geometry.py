@@ -36,9 +36,8 @@ def other_agents_index(n_agents: int) -> torch.Tensor:
 
 def box_gaps(positions: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
     """Distance from each point to each box (0 inside), ``[..., E]`` for positions ``[..., 2]``."""
-    lo, hi = boxes[:, :2], boxes[:, 2:]
-    closest = torch.maximum(torch.minimum(positions.unsqueeze(-2), hi), lo)
-    return (closest - positions.unsqueeze(-2)).norm(dim=-1)
+    p = positions.unsqueeze(-2)
+    return (torch.clamp(p, boxes[:, :2], boxes[:, 2:]) - p).norm(dim=-1)
 
 
 def observe(
@@ -57,14 +56,15 @@ def observe(
         boxes: ``[E, 4]`` from :func:`entity_boxes`.
         others: ``[N, N-1]`` from :func:`other_agents_index`.
     """
-    lo, hi = boxes[:, :2], boxes[:, 2:]
     p = positions.unsqueeze(-2)  # [B, N, 1, 2]
-    to_box = torch.maximum(torch.minimum(p, hi), lo) - p  # [B, N, E, 2]
-    to_agent = positions[:, others] - p  # [B, N, N-1, 2]
-    vec = torch.cat([to_box, to_agent], dim=-2)  # [B, N, E + N - 1, 2]
-    dist = vec.norm(dim=-1)
+    # the closest point of each box, then of each other agent's centre: [B, N, E + N - 1, 2]
+    closest = torch.cat([torch.clamp(p, boxes[:, :2], boxes[:, 2:]), positions[:, others]], dim=-2)
+    vec = closest - p
     n_box = boxes.shape[0]
-    dist = torch.cat([dist[..., :n_box], dist[..., n_box:] - agent_radius], dim=-1)
+    # distances to the other agents are to their circles: minus the radius (x - 0.0 == x for the boxes)
+    radius = torch.zeros(vec.shape[-2], dtype=vec.dtype, device=vec.device)
+    radius[n_box:] = agent_radius
+    dist = vec.norm(dim=-1) - radius
     bearing = wrap_angle(torch.atan2(vec[..., 1], vec[..., 0]) - headings.unsqueeze(-1))
     return torch.stack([dist / room_size, bearing / math.pi], dim=-1).flatten(-2)
 

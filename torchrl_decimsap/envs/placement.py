@@ -1,6 +1,7 @@
 """Where agents may start (SPEC.md section 2, "Episodes"): spawn draws and the check of given placements.
 
-A mixin of :class:`~.world.LandmarksWorld`: it needs the world's ``layout``, ``n_agents`` and ``num_worlds``.
+A mixin of :class:`~.world.LandmarksWorld`: it needs the world's ``layout``, ``n_agents``, ``num_worlds``,
+``_landmark_boxes`` and ``_self_pairs`` (``eye(N) * 1e9``, float64).
 """
 
 from __future__ import annotations
@@ -19,33 +20,47 @@ class Placement:
 
         Returns positions ``[count, N, 2]`` and headings ``[count, N]`` (float64).
         """
-        lo, hi = SPAWN_RANGE
-        n = self.n_agents
-        pos = torch.empty(count, n, 2, dtype=torch.float64)
-        heading = torch.empty(count, n, dtype=torch.float64)
-        todo = torch.arange(count)
-        for _ in range(10_000):
+        pos, heading = self._draw_poses(count, generator)
+        bad = self._spawn_blocked(pos)
+        if not bad.any():  # the usual case: every world placed at the first draw
+            return pos, heading
+        todo = bad.nonzero().squeeze(-1)
+        for _ in range(10_000 - 1):
+            cand, cand_heading = self._draw_poses(todo.numel(), generator)
+            pos[todo], heading[todo] = cand, cand_heading
+            todo = todo[self._spawn_blocked(cand)]
             if todo.numel() == 0:
                 return pos, heading
-            cand = lo + (hi - lo) * torch.rand(todo.numel(), n, 2, generator=generator, dtype=torch.float64)
-            pos[todo] = cand
-            heading[todo] = (torch.rand(todo.numel(), n, generator=generator, dtype=torch.float64) * 2 - 1) * math.pi
-            todo = todo[~self.spawn_valid(cand)]
         raise RuntimeError(
-            f"could not place {n} agents in layout {self.layout.name!r} without touching landmarks or each other "
-            f"after 10000 tries; the spawn area {SPAWN_RANGE} is too crowded"
+            f"could not place {self.n_agents} agents in layout {self.layout.name!r} without touching landmarks or each "
+            f"other after 10000 tries; the spawn area {SPAWN_RANGE} is too crowded"
         )
+
+    def _draw_poses(self, count: int, generator: torch.Generator | None):
+        """Uniform positions ``[count, N, 2]`` in the spawn area and headings ``[count, N]`` (float64)."""
+        lo, hi = SPAWN_RANGE
+        n = self.n_agents
+        pos = lo + (hi - lo) * torch.rand(count, n, 2, generator=generator, dtype=torch.float64)
+        heading = (torch.rand(count, n, generator=generator, dtype=torch.float64) * 2 - 1) * math.pi
+        return pos, heading
 
     def _gaps_and_overlaps(self, positions: torch.Tensor):
         gaps = box_gaps(positions, self._landmark_boxes) - AGENT_RADIUS  # [R, N, L]
         centre = (positions.unsqueeze(-2) - positions.unsqueeze(-3)).norm(dim=-1)  # [R, N, N]
-        centre = centre + torch.eye(self.n_agents, dtype=centre.dtype) * 1e9
+        self_pairs = self._self_pairs  # an agent does not overlap itself
+        if self_pairs.dtype != centre.dtype:
+            self_pairs = torch.eye(self.n_agents, dtype=centre.dtype) * 1e9
+        centre = centre + self_pairs
         return gaps, (centre < 2 * AGENT_RADIUS).flatten(-2).any(-1)
 
     def spawn_valid(self, positions: torch.Tensor) -> torch.Tensor:
         """``[R]`` bool: no agent within the touch margin of a landmark, no two agents overlapping."""
+        return ~self._spawn_blocked(positions)
+
+    def _spawn_blocked(self, positions: torch.Tensor) -> torch.Tensor:
+        """``[R]`` bool: some agent within the touch margin of a landmark, or two agents overlapping."""
         gaps, overlap_agents = self._gaps_and_overlaps(positions)
-        return ~((gaps <= TOUCH_MARGIN).flatten(-2).any(-1) | overlap_agents)
+        return (gaps <= TOUCH_MARGIN).flatten(-2).any(-1) | overlap_agents
 
     def placement_error(self, positions: torch.Tensor, headings: torch.Tensor | None = None,
                         world_ids: torch.Tensor | None = None) -> str:

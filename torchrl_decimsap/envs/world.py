@@ -146,6 +146,7 @@ class LandmarksWorld(Placement):
         self.n_landmarks = layout.n_landmarks
         self.boxes = entity_boxes(layout, dtype=torch.float64)
         self._landmark_boxes = self.boxes[4:]
+        self._self_pairs = torch.eye(n_agents, dtype=torch.float64) * 1e9  # for Placement's overlap test
         # each world's x shift inside its own space
         self._offsets = (torch.arange(num_worlds) % chunk_size).to(torch.float64) * WORLD_SPACING
         self._offset_xy = torch.stack([self._offsets, torch.zeros_like(self._offsets)], -1)[:, None]
