@@ -123,6 +123,15 @@ def test_same_seed_and_workers_give_the_same_run(tmp_path):
     assert [r["ppo/loss_objective"] for r in read_metrics(in_process)] != [r["ppo/loss_objective"] for r in rows[0]]
 
 
+def test_recurrent_ctde_runs_through_workers(tmp_path):
+    """GRU networks (hidden states carried by the workers' env stacks, the critic in the collecting policy) with
+    the CTDE critic, through 2 workers."""
+    out = train(compose_config(TINY + ["collector.workers=2", "model=gru", "algorithm=mappo", "model.hidden=8",
+                                       "coordinator=gcg", f"run_dir={tmp_path}"]))
+    rows = read_metrics(tmp_path)
+    assert rows[-1]["frames"] == 256 and out["final"]["eval/reward_normalized"] is not None
+
+
 def test_a_failing_worker_stops_the_run_with_its_error():
     cfg, c = pieces()
     collection = WorkerCollection(cfg, c, frames_to_collect=160)

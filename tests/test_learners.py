@@ -104,3 +104,59 @@ def test_gru_state_is_carried_and_reset():
         gru.bias_ih.copy_(cell.b_ih[1]); gru.bias_hh.copy_(cell.b_hh[1])
     h = torch.randn(3, 2, 8)
     assert torch.allclose(cell(x, h)[:, 1], gru(x[:, 1], h[:, 1]), atol=1e-6)
+
+
+def test_agent_mlp_is_bitwise_torchrls_vmapped_multiagent_mlp():
+    """AgentMLP skips vmap (collection speed) but computes exactly MultiAgentMLP's outputs and gradients."""
+    from torchrl.modules import MultiAgentMLP
+
+    from torchrl_decimsap.learners.models import AgentMLP, _mlp
+
+    torch.manual_seed(0)
+    for n_agents, n_in, layers in ((2, 25, 2), (3, 31, 1)):
+        net = _mlp(n_in, 9, n_agents, 16, layers, "tanh", "cpu")
+        assert isinstance(net, AgentMLP) and isinstance(net, MultiAgentMLP)
+        for lead in ((), (5,), (4, 3)):
+            x = torch.randn(*lead, n_agents, n_in)
+            grads = []
+            for forward in (MultiAgentMLP.forward, AgentMLP.forward):
+                net.zero_grad()
+                out = forward(net, x)
+                out.sin().sum().backward()
+                grads.append((out.detach(), [p.grad.clone() for p in net.parameters()]))
+            (ref, ref_grads), (got, got_grads) = grads
+            assert got.shape == ref.shape == (*lead, n_agents, 9) and torch.equal(got, ref)
+            assert all(torch.equal(a, b) for a, b in zip(ref_grads, got_grads))
+
+
+def test_decoupled_objective_centres_on_the_current_policy_and_weights_by_its_age():
+    """With stale batches the clip is centred on the policy at the update's start (its log-probs replace the
+    behaviour's) and each live advantage is weighted by proximal / behaviour probability: a behaviour log-prob
+    raised by d on the live steps scales their advantages by exp(-d); masked steps keep weight 1."""
+    from torchrl_decimsap.learners.models import LOGITS
+    from torchrl_decimsap.learners.ppo import ADVANTAGE, LOG_PROB
+
+    env = goal_env(LandmarksEnv("landmarks3", num_envs=4, max_steps=20, seed=0), "independent", seed=0)
+    actor, critic = make_actor(19, 2, hidden=16), make_critic("ippo", 19, 2, 3, hidden=16)
+    cfg = AlgorithmConfig(epochs=1, minibatch_size=8, frames_per_batch=64, decoupled="auto")
+    assert not PPOLearner(cfg, actor, critic).decoupled and PPOLearner(cfg, actor, critic, stale=True).decoupled
+    learner = PPOLearner(cfg, actor, critic, stale=True)
+    torch.manual_seed(0)
+    with torch.no_grad():
+        flat = env.rollout(16, actor, break_when_any_done=False).reshape(-1)
+    flat.set(VALID, torch.rand(64, 2, generator=torch.Generator().manual_seed(1)) > 0.3)
+    flat.set(ADVANTAGE, torch.randn(64, 2, 1, generator=torch.Generator().manual_seed(2)))
+    on_policy = flat.clone()
+    learner._centre_on_proximal(on_policy)  # collected by this very policy: nothing changes
+    assert torch.allclose(on_policy[LOG_PROB], flat[LOG_PROB], atol=1e-5)
+    assert torch.allclose(on_policy[ADVANTAGE], flat[ADVANTAGE], atol=1e-5)
+    stale = flat.clone()
+    d = 0.7
+    stale.set(LOG_PROB, flat[LOG_PROB] + d)
+    stale.set(LOGITS, torch.zeros_like(flat[LOGITS]))
+    learner._centre_on_proximal(stale)
+    live = flat[VALID].unsqueeze(-1)
+    expected = torch.where(live, flat[ADVANTAGE] * torch.exp(torch.tensor(-d)), flat[ADVANTAGE])
+    assert torch.allclose(stale[ADVANTAGE], expected, atol=1e-5)
+    assert torch.allclose(stale[LOG_PROB], flat[LOG_PROB], atol=1e-5)  # the current policy's, not the stored
+    assert torch.allclose(stale[LOGITS], flat[LOGITS], atol=1e-5)  # the KL's reference too

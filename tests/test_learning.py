@@ -17,6 +17,9 @@ minibatches, lr 1e-2; stochastic evaluation, 64 episodes per goal; about 10 s pe
     start   0.125 0.117 0.109 0.094 0.195 0.156 0.102 0.117 0.062 0.102
     end     0.922 0.828 0.828 0.680 0.836 0.836 0.820 0.859 0.711 0.695
     gain    0.797 0.711 0.719 0.586 0.641 0.680 0.719 0.742 0.648 0.594
+(in-process collection, collector.workers=0). Through one collection worker (the default: batches one update
+stale, decoupled PPO objective), seeds 0 and 3: 0.102 -> 0.719 and 0.117 -> 0.492; with the stale batches and the
+clip centred on the behaviour policy (algorithm.decoupled=never), 0.102 -> 0.445 and 0.117 -> 0.219 (2026-12-13).
 With optimizer.step() removed the gain is exactly 0 on seeds 0-2 (the policy never changes and the evaluation
 replays the same episodes). The world is easy on purpose: an individual goal counts when either agent touches
 its strip, so even two agents that each head for one strip, whatever the goal, would solve it; what the test
@@ -43,8 +46,8 @@ SETTINGS = [f"env.layout={LAYOUT}", "env.max_steps=30", "env.goal_set=individual
             "checkpoint_every=1000", "logger=none", "progress=false"]
 
 
-def eval_reward(run_dir, seed, batches) -> float:
-    cfg = compose_config(SETTINGS + [f"seed={seed}", f"total_frames={batches * BATCH}", f"eval_every={batches}",
+def eval_reward(run_dir, seed, batches, workers) -> float:
+    cfg = compose_config(SETTINGS + [f"collector.workers={workers}", f"seed={seed}", f"total_frames={batches * BATCH}", f"eval_every={batches}",
                                      f"run_dir={run_dir}"])
     train(cfg)
     evals = [r for r in read_metrics(run_dir) if r.get("eval/reward_normalized") is not None]
@@ -52,16 +55,16 @@ def eval_reward(run_dir, seed, batches) -> float:
     return evals[-1]["eval/reward_normalized"]
 
 
-def learning_gain(tmp_path, seed) -> tuple[float, float]:
-    start = eval_reward(tmp_path / f"start{seed}", seed, 1)
-    end = eval_reward(tmp_path / f"end{seed}", seed, BATCHES)
+def learning_gain(tmp_path, seed, workers=0) -> tuple[float, float]:
+    start = eval_reward(tmp_path / f"start{seed}", seed, 1, workers)
+    end = eval_reward(tmp_path / f"end{seed}", seed, BATCHES, workers)
     return start, end
 
 
-@pytest.mark.parametrize("seed", [0, 3])  # 3: the smallest gain of seeds 0-9 (0.586)
-def test_ppo_improves_the_evaluation_reward(tmp_path, seed):
+@pytest.mark.parametrize("seed,workers", [(0, 0), (3, 0), (0, 1)])  # 3: the smallest gain of seeds 0-9 (0.586)
+def test_ppo_improves_the_evaluation_reward(tmp_path, seed, workers):
     """eval/reward_normalized after 25 batches minus after 1 batch > MARGIN (0.3). The normalised reward here is
     the success rate: both agents get 1/beta when either touches the goal's strip, the best group reward is
     2/beta, so each episode scores 1 or 0 and the measure is the share of the 128 evaluation episodes solved."""
-    start, end = learning_gain(tmp_path, seed)
+    start, end = learning_gain(tmp_path, seed, workers)
     assert end - start > MARGIN, (start, end)

@@ -73,6 +73,10 @@ class AlgorithmConfig:
     """Weight of the critic's loss; > 0, since the critic learns only through it (GAE needs a learning critic)."""
     max_grad_norm: float | None = setting(1.0, gt=0.0, optional="no clipping")
     normalize_advantage: bool = True
+    decoupled: str = setting("auto", choices=("auto", "always", "never"))
+    """Decoupled PPO objective (clip centred on the policy at the update's start, advantages weighted by
+    proximal / behaviour probability; :mod:`torchrl_decimsap.learners.ppo`). auto: with stale batches only
+    (``collector.workers >= 1`` with ``collector.overlap``); never: the clip is centred on the behaviour policy."""
 
     def check(self, prefix: str) -> None:
         if self.minibatch_size > self.frames_per_batch:
@@ -94,6 +98,9 @@ class CollectorConfig:
     """Collection worker processes (:mod:`torchrl_decimsap.training.collection`); ``env.num_envs`` worlds are
     split evenly over them, and each batch is collected while the learner learns from the previous one, with
     weights and coordinator state one update old. 0: collect in the learner's process, one after the other."""
+    overlap: bool = True
+    """With workers: collect batch k+1 while learning from batch k (weights one update old). False: the learner
+    waits for each batch, collected with the latest weights (no staleness; the workers still split the worlds)."""
 
 
 @dataclass

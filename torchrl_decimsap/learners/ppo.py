@@ -9,6 +9,11 @@
   standardisation (per batch and per agent, as RLlib standardises per batch) and the KL: the mask is the env's
   own ``("agents", "mask")`` at the root of each transition (True on the agent's live steps, the step on which
   it finishes included; :mod:`~torchrl_decimsap.transforms.goal_conditioning`);
+- with stale batches (collected with the weights of one update before, :mod:`torchrl_decimsap.training.collection`),
+  the decoupled objective of Hilton et al. (2021, "Batch size-invariance for policy optimization"): the clip and
+  the KL are centred on the policy at the start of the update (the proximal policy, recomputed on the batch), and
+  each advantage is weighted by proximal / behaviour probability of its action, so that the behaviour policy's
+  age no longer eats into the trust region (``algorithm.decoupled``: auto = with stale batches only);
 - optional adaptive KL penalty (the authors' RLlib setting: coefficient 0.2, target 0.01; x1.5 when the batch KL
   exceeds twice the target, x0.5 when under half of it), on top of the clipped objective.
 """
@@ -73,11 +78,14 @@ class PPOLearner(nn.Module):
         cfg: the algorithm settings.
         actor: the policy (a ``ProbabilisticActor`` writing ``("agents", "action")`` and its log-prob).
         critic: the value network writing ``("agents", "state_value")``.
+        stale: the batches are collected with older weights than the learner's (``algorithm.decoupled=auto``
+            then uses the decoupled objective).
     """
 
-    def __init__(self, cfg: AlgorithmConfig, actor: nn.Module, critic: nn.Module):
+    def __init__(self, cfg: AlgorithmConfig, actor: nn.Module, critic: nn.Module, stale: bool = False):
         super().__init__()
         self.cfg = cfg
+        self.decoupled = cfg.decoupled == "always" or (cfg.decoupled == "auto" and stale)
         loss_cls = IPPOKLLoss if cfg.name == "ippo" else MAPPOKLLoss
         self.loss = loss_cls(
             actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
@@ -92,6 +100,11 @@ class PPOLearner(nn.Module):
         self.loss.make_value_estimator(ValueEstimators.MAGAE, gamma=cfg.gamma, lmbda=cfg.gae_lambda)
         self.loss.loss_mask_key = VALID
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
+        # What a minibatch needs: the networks' inputs, the loss's entries, and the old logits for the KL.
+        # Gathering only these (not the whole batch, "next" included) is most of the cost of slicing a minibatch.
+        used = [*actor.in_keys, *critic.in_keys, keys.ACTION, LOG_PROB, ADVANTAGE,
+                self.loss.tensor_keys.value_target, VALID, LOGITS]
+        self._minibatch_keys = list(dict.fromkeys(used))
         self.register_buffer("kl_coeff", torch.tensor(float(cfg.kl_coeff)))
 
     def learn(self, batch: TensorDictBase, generator: torch.Generator | None = None) -> dict:
@@ -104,7 +117,9 @@ class PPOLearner(nn.Module):
                                       target_params=self.loss.target_critic_network_params)
         if cfg.normalize_advantage:  # over the agents' live steps only
             batch.set(ADVANTAGE, standardize(batch.get(ADVANTAGE), batch.get(VALID)))
-        flat = batch.reshape(-1)
+        flat = batch.select(*self._minibatch_keys).reshape(-1)
+        if self.decoupled:
+            self._centre_on_proximal(flat)
         n = flat.batch_size[0]
         sums: dict[str, float] = {}
         count, kls = 0, []
@@ -137,6 +152,18 @@ class PPOLearner(nn.Module):
         out = {f"ppo/{k}": v / max(count, 1) for k, v in sums.items()}
         out.update({"ppo/kl": mean_kl, "ppo/kl_coeff": float(self.kl_coeff), "ppo/minibatches": count})
         return out
+
+    @torch.no_grad()
+    def _centre_on_proximal(self, flat: TensorDictBase) -> None:
+        """The decoupled objective's inputs: log-probs and logits of the batch's actions under the current policy
+        (the proximal one), and advantages times proximal / behaviour probability (1 on masked steps)."""
+        actor = self.loss.actor_network
+        inputs = flat.select(*actor.in_keys)
+        proximal = actor.get_dist(inputs).log_prob(flat.get(keys.ACTION))
+        weight = torch.where(flat.get(VALID), (proximal - flat.get(LOG_PROB)).exp(), torch.ones_like(proximal))
+        flat.set(ADVANTAGE, flat.get(ADVANTAGE) * weight.reshape(flat.get(ADVANTAGE).shape))
+        flat.set(LOG_PROB, proximal)
+        flat.set(LOGITS, inputs.get(LOGITS))
 
     def _kl(self, mb: TensorDictBase) -> torch.Tensor:
         """Exact KL(old || new) of the agents' action distributions, over the valid steps."""

@@ -95,7 +95,8 @@ class WorkerCollection:
         self._rng: list = list(worker_rng) if worker_rng is not None and len(worker_rng) == n else [None] * n
         # the strategy and sampler objects as they are now (a plugin too), as a copy: objects with tensors sent as
         # process arguments would share their memory with the learner's
-        pieces = _to_bytes({"strategy": c.coordinator.strategy, "sampler": c.coordinator.sampler})
+        pieces = _to_bytes({"strategy": c.coordinator.strategy, "sampler": c.coordinator.sampler,
+                            "layout": c.env.base_env.layout})  # a layout registered at run time too
         try:
             for w in range(n):
                 here, there = ctx.Pipe()
@@ -113,6 +114,11 @@ class WorkerCollection:
     # ------------------------------------------------------------------------------------------ schedule
     def __iter__(self) -> Iterator[TensorDictBase]:
         if self.batches <= 0:
+            return
+        if not self.cfg.collector.overlap:  # each batch with the latest weights, the learner waiting
+            for _ in range(self.batches):
+                self._request()
+                yield self._receive()
             return
         self._request()
         for k in range(self.batches):
@@ -251,7 +257,7 @@ def _work(conn, cfg: TrainConfig, w: int, n: int, pieces: bytes, rng: bytes | No
             torch.set_num_threads(cfg.threads)
         num_envs = cfg.env.num_envs // n
         pieces = _from_bytes(pieces)
-        col = build_collection(cfg, num_envs, worker=w, strategy=pieces["strategy"], sampler=pieces["sampler"])
+        col = build_collection(cfg, num_envs, worker=w, **pieces)
         torch.manual_seed(stream_seed(cfg.seed, "init", w))
         if rng is not None:
             set_worker_rng_state(col, rng)

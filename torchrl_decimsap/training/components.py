@@ -52,16 +52,17 @@ class Collection:
 
 
 def build_collection(cfg: TrainConfig, num_envs: int, worker: int | None = None, strategy=None,
-                     sampler=None) -> Collection:
+                     sampler=None, layout=None) -> Collection:
     """The env stack and the networks of a run with ``num_envs`` worlds.
 
     ``worker``: build the pieces of that collection worker (its own spawn, goal and coordinator streams); the
-    caller seeds torch's generator. ``strategy`` and ``sampler``: use these objects (e.g. sent to a worker
-    process) instead of building them from the config.
+    caller seeds torch's generator. ``strategy``, ``sampler`` and ``layout`` (a
+    :class:`~torchrl_decimsap.envs.layouts.Layout`): use these objects (e.g. sent to a worker process, which
+    may not know a plug-in registered at run time) instead of building them from the config.
     """
     seed = lambda stream: stream_seed(cfg.seed, stream, worker)  # noqa: E731
     e = cfg.env
-    base = LandmarksEnv(e.layout, num_envs=num_envs, n_agents=e.n_agents, max_steps=e.max_steps,
+    base = LandmarksEnv(layout or e.layout, num_envs=num_envs, n_agents=e.n_agents, max_steps=e.max_steps,
                         device=cfg.device, seed=seed("spawn"))
     goal_space = strategy.goal_space if strategy is not None else GoalSpace(base.n_landmarks, beta=cfg.beta,
                                                                              goal_set=e.goal_set)
@@ -97,7 +98,8 @@ def build(cfg: TrainConfig, num_envs: int | None = None) -> Components:
     torch.manual_seed(seed("init"))
     e, m = cfg.env, cfg.model
     col = build_collection(cfg, num_envs or e.num_envs)
-    learner = PPOLearner(cfg.algorithm, col.actor, col.critic)
+    stale = cfg.collector.workers > 0 and cfg.collector.overlap  # batches one update old
+    learner = PPOLearner(cfg.algorithm, col.actor, col.critic, stale=stale)
     evaluator = CoordinatedEvaluator(e.layout, e.n_agents, col.coordinator.goal_space, cfg.eval_episodes,
                                      e.max_steps, col.coordinator.observe_other_goals, seed=seed("evaluation"),
                                      device=cfg.device, recurrent_hidden=m.hidden if m.name == "gru" else 0)
