@@ -40,10 +40,11 @@ def force_action(c, action: int) -> None:
     c.actor.load_state_dict(state)
 
 
-def test_weights_reach_the_workers_one_update_late():
+@pytest.mark.parametrize("overlap", [True, False])
+def test_weights_reach_the_workers_one_update_late(overlap):
     """Batch k+1 is collected with the weights after update k-1: weights changed while batch 1 is learned show
-    in batch 3, not in batch 2."""
-    cfg, c = pieces()
+    in batch 3, not in batch 2. Without overlap, batch k+1 has the weights after update k."""
+    cfg, c = pieces(f"collector.overlap={overlap}")
     collection = WorkerCollection(cfg, c, frames_to_collect=4 * 160)
     actions = []
     try:
@@ -54,8 +55,12 @@ def test_weights_reach_the_workers_one_update_late():
     finally:
         collection.shutdown()
     assert len(actions) == 4
-    assert len(actions[0].unique()) > 1 and len(actions[1].unique()) > 1  # the initial policy, twice
-    assert (actions[2] == 3).all() and (actions[3] == 5).all()
+    assert len(actions[0].unique()) > 1  # the initial policy
+    if overlap:
+        assert len(actions[1].unique()) > 1  # the initial policy again
+        assert (actions[2] == 3).all() and (actions[3] == 5).all()
+    else:
+        assert (actions[1] == 3).all() and (actions[2] == 5).all() and (actions[3] == 0).all()
 
 
 def aligned_share(batch) -> float:

@@ -193,3 +193,18 @@ def test_main_hands_a_validated_config_and_the_run_dir_to_train(tmp_path):
     assert done.returncode == 0, done.stderr
     assert f"TRAIN TrainConfig independent 3.0 {run_dir}" in done.stdout and "SUMMARY" in done.stdout
     assert load_config(run_dir).coordinator.strategy == "independent"
+
+
+@pytest.mark.parametrize("workers,threads,cores,jobs", [(1, 1, 2, 1), (0, 1, 2, 2), (1, 1, 16, 8), (3, 1, 16, 4),
+                                                        (1, 2, 16, 4), (0, 0, 16, 1), (4, 1, 2, 1)])
+def test_local_sweeps_run_as_many_jobs_as_the_cores_hold(workers, threads, cores, jobs):
+    """n_jobs of the local launcher = cores // ((1 + workers) * threads), at least 1 (threads=0: one per core)."""
+    from hydra import compose, initialize_config_dir
+
+    from torchrl_decimsap.hydra_config import local_jobs
+
+    assert local_jobs(workers, threads, cores) == jobs
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=["hydra/launcher=local", f"collector.workers={workers}",
+                                           f"threads={threads}"], return_hydra_config=True)
+    assert cfg.hydra.launcher.n_jobs == local_jobs(workers, threads)  # the launcher's value, on this machine

@@ -14,7 +14,9 @@ evaluation). The schedule has a fixed staleness of one batch::
 
 so batch k+1 is always collected with the policy weights and the coordinator's learned state (the game's
 matrices, the samplers' statistics: :meth:`~torchrl_decimsap.transforms.GoalCoordinator.learned_state`) after
-update k-1, applied between batches. What a worker computes depends only on what it is sent and on its own
+update k-1, applied between batches (PPO then uses the decoupled objective, :mod:`torchrl_decimsap.learners.ppo`;
+``collector.overlap=false``: the learner waits for each batch, collected with its latest weights). What a worker
+computes depends only on what it is sent and on its own
 random streams (``stream_seed(seed, name, worker=w)``), so the same seed and the same number of workers give
 the same run. TorchRL's multi-process collectors were not taken as they are: the synchronous one waits while
 the learner learns and the asynchronous one hands out whichever batch is ready first (timing-dependent); here

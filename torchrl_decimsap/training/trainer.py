@@ -16,8 +16,10 @@ budget (:mod:`.run_dir` says what a start may do with a directory).
 
 What a resumed run keeps: every metrics row up to the last checkpoint (later rows are dropped and recomputed),
 the networks, optimiser, coordinator (matrices, samplers, generator) and every random stream, the frame and
-iteration counters, and the budget. What differs from an uninterrupted run: the episodes in flight at the
-checkpoint are not continued (every world starts a fresh episode), so the trajectory after the resume differs.
+iteration counters, and the budget, and with collection workers every worker's random streams. What differs
+from an uninterrupted run: the episodes in flight at the checkpoint are not continued (every world starts a fresh
+episode), and with workers the first batch after the resume is collected with the checkpoint's weights (one
+update fresher than uninterrupted), so the trajectory after the resume differs.
 """
 
 from __future__ import annotations

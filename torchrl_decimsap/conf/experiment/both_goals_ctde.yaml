@@ -7,7 +7,6 @@ defaults:
   - override /hydra/launcher: local
 
 total_frames: 40000000
-threads: 1
 logger:
   group: both_goals_ctde
 

@@ -8,7 +8,6 @@ defaults:
 env:
   goal_set: cooperative
 total_frames: 40000000
-threads: 1
 logger:
   group: cooperative_only
 

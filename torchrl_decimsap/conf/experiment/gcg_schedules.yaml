@@ -9,7 +9,6 @@ defaults:
 
 total_frames: 3000000
 eval_every: 10
-threads: 1
 logger:
   group: gcg_schedules
 

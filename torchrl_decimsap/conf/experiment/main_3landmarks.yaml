@@ -7,7 +7,6 @@ defaults:
 
 beta: 2.0
 total_frames: 15000000
-threads: 1
 logger:
   group: main_3landmarks
 

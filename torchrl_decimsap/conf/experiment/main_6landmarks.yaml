@@ -7,7 +7,6 @@ defaults:
 
 beta: 2.0
 total_frames: 40000000
-threads: 1  # two runs side by side on two cores
 logger:
   group: main_6landmarks
 

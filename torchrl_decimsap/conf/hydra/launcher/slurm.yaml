@@ -4,7 +4,7 @@ defaults:
   - submitit_slurm
 
 timeout_min: 1440       # 6-landmark runs of 40 M env steps take about an hour at 16k steps/s on 2 cores
-cpus_per_task: 2        # the env steps on one core, PPO uses the other
+cpus_per_task: 2        # the learner and its collection worker (collector.workers=1), one thread each
 mem_gb: 8
 nodes: 1
 tasks_per_node: 1
