@@ -3,9 +3,9 @@
 defaults:
   - submitit_slurm
 
-timeout_min: 1440       # 6-landmark runs of 40 M env steps take about an hour at 16k steps/s on 2 cores
+timeout_min: 120        # a 40 M-step 6-landmark run takes about 35 min on 2 cores (README "The paper's experiments")
 cpus_per_task: 2        # the learner and its collection worker (collector.workers=1), one thread each
-mem_gb: 8
+mem_gb: 4               # peak 1.0-1.6 GB (learner + worker), 2.0 GB with algorithm=*_paper
 nodes: 1
 tasks_per_node: 1
 gpus_per_node: 0

@@ -8,9 +8,9 @@
 defaults:
   - submitit_local
 
-timeout_min: 1440
+timeout_min: 120
 cpus_per_task: 2
-mem_gb: 8
+mem_gb: 4
 nodes: 1
 tasks_per_node: 1
 gpus_per_node: 0
