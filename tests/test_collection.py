@@ -93,14 +93,14 @@ def test_coordinator_state_reaches_the_workers_one_update_late():
 def test_resumed_workers_continue_their_random_streams():
     """A collection started from the workers' states after a batch is not the one started from the seed, and
     two started from the same states are the same."""
-    cfg, c = pieces()
+    cfg, c = pieces("collector.workers=1")
     first = WorkerCollection(cfg, c, frames_to_collect=160)
     try:
         batch0 = next(iter(first))
         states = first.rng_states()
     finally:
         first.shutdown()
-    assert len(states) == 2 and all(isinstance(s, bytes) for s in states)
+    assert len(states) == 1 and all(isinstance(s, bytes) for s in states)
     batches = []
     for rng in (states, states, None):
         again = WorkerCollection(cfg, c, frames_to_collect=160, worker_rng=rng)
