@@ -126,7 +126,7 @@ class TrainConfig:
     beta: float = setting(2.0, gt=0.0)
     seed: int = setting(0, ge=0, le=SEED_LIMIT)
     total_frames: int = setting(15_000_000, ge=1)
-    """About 15 minutes with the default settings on 2 cores (the authors' 3-landmark budget was 18 M)."""
+    """About 11 minutes with the default settings on 2 cores (655 s measured 2026-12-13) (the authors' 3-landmark budget was 18 M)."""
     eval_every: int = setting(25, ge=1)
     """Run the coordinated evaluation every this many iterations (and after the last)."""
     eval_episodes: int = setting(10, ge=1)
