@@ -1,12 +1,12 @@
 # @package _global_
-# Is it the noisy reward or the wasted episodes? (paper section 5.2, appendices "both goals" and "CTDE"):
-# independent goals with both goals observed, and with CTDE critics, against plain independent learners.
+# Both goals observed, and CTDE critics (paper section 5.2, appendices "both goals" and "CTDE"):
+# {independent, both_goals} x {ippo, mappo, mappo_local}, 3 landmarks, 3 seeds, 15 M env steps.
 # Run: python -m torchrl_decimsap.train -m experiment=both_goals_ctde
 defaults:
-  - override /env: landmarks6
+  - override /env: landmarks3
   - override /hydra/launcher: local
 
-total_frames: 40000000
+total_frames: 15000000
 logger:
   group: both_goals_ctde
 
@@ -14,7 +14,7 @@ hydra:
   sweep:
     dir: multirun/both_goals_ctde  # stable: the same command with resume=true continues the sweep
   sweeper:
-    params:
+    params:  # the first key varies slowest: seed-major, so a cut-off sweep holds whole seeds of every method
+      seed: 0,1,2
       coordinator: independent,both_goals
       algorithm: ippo,mappo,mappo_local
-      seed: 0,1,2
