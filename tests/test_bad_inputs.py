@@ -11,7 +11,7 @@ import pytest
 from torchrl_decimsap.train import main
 
 TINY = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "algorithm.minibatch_size=16",
-        "algorithm.epochs=1", "total_frames=64", "eval_every=2", "eval_episodes=1", "model.hidden=8",
+        "algorithm.epochs=1", "total_frames=64", "eval_every=2", "eval_episodes=1", "eval_authors_steps=20", "model.hidden=8",
         "logger=none", "progress=false"]
 
 BAD = [  # (overrides, a piece of the message)

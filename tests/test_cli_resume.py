@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 TINY = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "algorithm.minibatch_size=32",
-        "algorithm.epochs=1", "eval_every=50", "eval_episodes=1", "checkpoint_every=2", "model.hidden=8",
+        "algorithm.epochs=1", "eval_every=50", "eval_episodes=1", "eval_authors_steps=20", "checkpoint_every=2", "model.hidden=8",
         "logger=none", "progress=false", "coordinator=gcg"]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
 

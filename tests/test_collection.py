@@ -21,7 +21,7 @@ from torchrl_decimsap.training.components import build
 from torchrl_decimsap.training.logging import read_metrics
 
 TINY = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=64", "algorithm.minibatch_size=32",
-        "algorithm.epochs=1", "total_frames=256", "eval_every=2", "eval_episodes=1", "checkpoint_every=2",
+        "algorithm.epochs=1", "total_frames=256", "eval_every=2", "eval_episodes=1", "eval_authors_steps=20", "checkpoint_every=2",
         "model.hidden=8", "logger=none", "progress=false"]
 
 

@@ -12,7 +12,7 @@ from torchrl_decimsap.training import load_policy, load_run, train
 from torchrl_decimsap.training.logging import read_metrics
 
 TINY = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "algorithm.minibatch_size=16",
-        "algorithm.epochs=1", "total_frames=160", "eval_every=2", "eval_episodes=1", "checkpoint_every=2",
+        "algorithm.epochs=1", "total_frames=160", "eval_every=2", "eval_episodes=1", "eval_authors_steps=20", "checkpoint_every=2",
         "model.hidden=8", "logger=none", "progress=false",
         "collector.workers=0"]  # in-process: these test the run's bookkeeping (tests/test_collection.py: workers)
 

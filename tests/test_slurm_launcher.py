@@ -13,7 +13,7 @@ import yaml
 TOTAL_FRAMES = 512
 SEEDS = (0, 1)
 TINY = [f"total_frames={TOTAL_FRAMES}", "env.num_envs=8", "env.max_steps=16", "algorithm.frames_per_batch=256",
-        "algorithm.minibatch_size=128", "algorithm.epochs=1", "model.hidden=8", "eval_every=1", "eval_episodes=1",
+        "algorithm.minibatch_size=128", "algorithm.epochs=1", "model.hidden=8", "eval_every=1", "eval_episodes=1", "eval_authors_steps=20",
         "checkpoint_every=1", "coordinator=independent", "logger=none", "progress=false", "threads=1"]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 

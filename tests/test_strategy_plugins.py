@@ -15,7 +15,7 @@ from torchrl_decimsap.hydra_config import compose_config
 
 PLUGINS = Path(__file__).parent / "plugins"
 TINY = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "algorithm.minibatch_size=16",
-        "algorithm.epochs=1", "total_frames=96", "eval_every=1", "eval_episodes=1", "model.hidden=8",
+        "algorithm.epochs=1", "total_frames=96", "eval_every=1", "eval_episodes=1", "eval_authors_steps=20", "model.hidden=8",
         "logger=none", "progress=false"]
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(PLUGINS), os.environ.get("PYTHONPATH", "")]),
        "OMP_NUM_THREADS": "1"}

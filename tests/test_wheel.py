@@ -18,7 +18,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "algorithm.minibatch_size=16",
-        "algorithm.epochs=1", "total_frames=64", "eval_every=2", "eval_episodes=1", "model.hidden=8",
+        "algorithm.epochs=1", "total_frames=64", "eval_every=2", "eval_episodes=1", "eval_authors_steps=20", "model.hidden=8",
         "logger=none", "progress=false"]
 
 

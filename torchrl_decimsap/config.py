@@ -90,6 +90,11 @@ class ModelConfig:
     hidden: int = setting(64, ge=1)
     layers: int = setting(2, ge=1)
     activation: str = setting("tanh", choices=ACTIVATIONS)
+    sequence_length: int = setting(32, ge=1)
+    """gru only: steps of back-propagation through time. Each world's steps of a batch are cut into chunks of this
+    many consecutive steps (the last one padded with masked steps when they do not divide; at most the batch's
+    steps per world), PPO's minibatches are ``algorithm.minibatch_size // sequence_length`` whole chunks (at least
+    one) and the GRU is unrolled over each from its stored state (:mod:`torchrl_decimsap.learners.ppo`)."""
 
 
 @dataclass
@@ -132,6 +137,20 @@ class TrainConfig:
     eval_episodes: int = setting(10, ge=1)
     """Evaluation episodes per goal."""
     eval_deterministic: bool = False
+    """Evaluate with the policy's mode instead of sampled actions (both evaluation protocols)."""
+    eval_authors: bool = True
+    """Also run the authors' fixed-budget evaluation (``eval_authors_every``; SPEC 6 "The authors' measure",
+    :mod:`torchrl_decimsap.training.authors_evaluation`): logs ``eval/reward_normalized_authors`` and
+    ``eval/authors_episodes``, the numbers to compare with the paper; ``eval/reward_normalized`` stays primary."""
+    eval_authors_every: int = setting(4, ge=1)
+    """The authors' evaluation runs at every ``eval_authors_every``-th evaluation (iterations that are multiples
+    of ``eval_every * eval_authors_every``) and at the last iteration. It always plays its whole budget (5,000 env
+    steps per goal: 3-4 s on 6 landmarks, against 0.3 s for the coordinated evaluation of a trained policy), so
+    running it at every evaluation would cost about a fifth of a run's time."""
+    eval_authors_steps: int = setting(5000, ge=1)
+    """Env steps per goal of the authors' evaluation (theirs: 5,000 = 10 worlds x 500), split evenly over
+    ``eval_episodes`` auto-resetting worlds (``eval_authors_steps // eval_episodes`` steps each, at least 1).
+    Its cost grows with the steps per world: with ``eval_episodes=1`` one world runs all 5,000 steps."""
     checkpoint_every: int = setting(10, ge=1)
     device: str = setting("cpu", pattern=r"cpu|cuda(:\d+)?|mps")
     threads: int = setting(1, ge=0)

@@ -14,7 +14,10 @@ finishes).
 - **message entropy**: entropy (nats) of the messages used in the finished episodes (gcg only);
 - **normalised reward**: group reward over the best group reward the agents' goals allow (1 per agent on a
   cooperative goal, 1/beta on an individual one);
-- **episode length**: steps of the finished episodes.
+- **episode length**: steps of the finished episodes;
+- **the authors' normalised reward** (``reward_normalized_authors``, SPEC 6 "The authors' measure"): the mean
+  group reward of the finished episodes over the constant :func:`authors_constant` of the training goal set,
+  the number the authors' training curves show (``docs/TRAINING.md`` "The two normalised rewards").
 
 Every key is present on every call (NaN when no episode finished), so ``metrics.jsonl`` rows share one shape.
 """
@@ -93,6 +96,22 @@ def normalized_reward(goal_index: torch.Tensor, episode_reward: torch.Tensor, go
     return float(episode_reward.sum(-1).mean() / best)
 
 
+def authors_constant(goal_space: GoalSpace, n_agents: int) -> float:
+    """The authors' normaliser (SPEC 6): ``n_agents`` times the mean over the goals of ``goal_space`` of the best
+    reward of one agent (1 cooperative, 1/beta individual). Two agents: 12/7 on 6 landmarks at beta 2, 1.5 on 3
+    landmarks, 2 with cooperative goals only."""
+    return float(n_agents * goal_space.rewards.double().mean())
+
+
+def authors_normalized_reward(group_reward: torch.Tensor, episodes: torch.Tensor, constant: float) -> float:
+    """The authors' measure (SPEC 6): the mean group reward of all episodes pooled across goals, over ``constant``.
+
+    ``group_reward[g]``: the sum of the group rewards of goal g's counted episodes, ``episodes[g]``: their number;
+    a goal with more episodes weighs more. NaN when no episode counted."""
+    total = float(episodes.sum())
+    return float(group_reward.sum()) / total / constant if total > 0 else math.nan
+
+
 def training_measures(batch: TensorDictBase, goal_space: GoalSpace, prefix: str = "train/") -> dict[str, float]:
     """All SPEC 7 measures of a batch, named as in ``metrics.jsonl`` (``train/alignment``,
     ``train/goal/<bits>/alignment``, ``train/goal/<bits>/reward``, ...)."""
@@ -103,6 +122,7 @@ def training_measures(batch: TensorDictBase, goal_space: GoalSpace, prefix: str 
     out[f"{prefix}alignment"] = alignment(goal, goal_space)
     out[f"{prefix}reward"] = float(reward.sum(-1).mean()) if some else nan
     out[f"{prefix}reward_normalized"] = normalized_reward(goal, reward, goal_space) if some else nan
+    out[f"{prefix}reward_normalized_authors"] = out[f"{prefix}reward"] / authors_constant(goal_space, eps.batch_size[1])
     lengths = eps.get("length", None)
     out[f"{prefix}episode_length"] = float(lengths[:, 0].float().mean()) if some and lengths is not None else nan
     out[f"{prefix}message_entropy"] = message_entropy(eps.get("message")) if "message" in eps.keys() else nan

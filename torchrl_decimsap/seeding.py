@@ -12,10 +12,11 @@ import zlib
 import numpy as np
 import torch
 
-STREAMS = ("init", "spawn", "goals", "coordinator", "ppo", "evaluation")
+STREAMS = ("init", "spawn", "goals", "coordinator", "ppo", "evaluation", "authors_evaluation")
 """init: torch's global generator (network initialisation, the policy's action draws in collection); spawn: the
 training env's start positions; goals: GoalConditioning's own draws; coordinator: goals, leaders, messages;
-ppo: the minibatch order; evaluation: the evaluation env's start positions and its action draws."""
+ppo: the minibatch order; evaluation: the evaluation env's start positions and its action draws; authors_evaluation:
+the same for the authors' fixed-budget evaluation (:mod:`torchrl_decimsap.training.authors_evaluation`)."""
 
 
 def stream_seed(seed: int, stream: str, worker: int | None = None) -> int:

@@ -10,6 +10,10 @@ goal), the episode length; the normalised reward = mean group reward / mean best
 (best: N for a cooperative goal, N/beta for an individual one), also split into individual and cooperative
 goals; and the specialization: for each cooperative goal and agent, over the episodes in which the agent
 succeeded, the share that ended at its most frequent landmark, averaged over goals and agents.
+
+:class:`GoalEvaluator` holds what this protocol shares with the authors' fixed-budget one
+(:mod:`.authors_evaluation`, ``eval/reward_normalized_authors``): the env with one world per (goal, slot), the
+seed and the fork of torch's generator.
 """
 
 from __future__ import annotations
@@ -34,8 +38,10 @@ def goal_landmark(touches: torch.Tensor, goal_hot: torch.Tensor) -> torch.Tensor
     return torch.where(on_goal.any(-1), on_goal.float().argmax(-1), torch.full(on_goal.shape[:-1], -1))
 
 
-class CoordinatedEvaluator:
-    """Runs ``episodes`` fresh episodes per goal of ``goal_space`` with a policy; :meth:`run` returns measures."""
+class GoalEvaluator:
+    """What both evaluation protocols share (SPEC 6): their own env of ``G * episodes`` worlds, world ``w``
+    holding goal ``w // episodes`` for every agent in every episode, their own seed, and :meth:`run`, which
+    evaluates inside a fork of torch's generator. A protocol implements :meth:`_run`."""
 
     def __init__(self, layout, n_agents: int, goal_space: GoalSpace, episodes: int = 10, max_steps: int | None = None,
                  observe_other_goals: bool = False, seed: int = 0, device="cpu", recurrent_hidden: int = 0):
@@ -47,7 +53,7 @@ class CoordinatedEvaluator:
                             seed=seed)
         self.env = TransformedEnv(base, GoalConditioning(goal_space, goals=goals.clone(),
                                                          observe_other_goals=observe_other_goals))
-        if recurrent_hidden:  # a recurrent policy's state, zeroed at the start
+        if recurrent_hidden:  # a recurrent policy's state, zeroed at every (partial) reset
             self.env.append_transform(InitTracker())
             self.env.append_transform(recurrent_primers(G * episodes, n_agents, recurrent_hidden, names=("actor",)))
         self.max_steps = base.max_steps
@@ -58,41 +64,50 @@ class CoordinatedEvaluator:
         """The measures of ``policy``. The evaluation's randomness (start states, action draws) comes from its own
         seed, inside a fork of torch's generator: training's random streams are left exactly where they were."""
         devices = [self.env.device] if self.env.device is not None and self.env.device.type == "cuda" else []
-        with torch.random.fork_rng(devices=devices):
+        mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
+        with torch.random.fork_rng(devices=devices), set_exploration_type(mode):
             torch.manual_seed(self.seed)
-            return self._run(policy, deterministic, prefix)
+            self.env.base_env.set_seed(self.seed)  # the same start states at every evaluation (the goals are fixed)
+            return self._run(policy, prefix)
 
-    def _run(self, policy, deterministic: bool, prefix: str) -> dict[str, float]:
+    def _run(self, policy, prefix: str) -> dict[str, float]:
+        raise NotImplementedError
+
+    def per_goal(self, x: torch.Tensor) -> torch.Tensor:
+        """``[G * episodes, ...]`` per world -> ``[G, episodes, ...]`` per goal."""
+        return x.view(self.goal_space.n_goals, self.episodes, *x.shape[1:])
+
+
+class CoordinatedEvaluator(GoalEvaluator):
+    """Runs ``episodes`` fresh episodes per goal of ``goal_space`` with a policy; :meth:`run` returns measures."""
+
+    def _run(self, policy, prefix: str) -> dict[str, float]:
         env, B, N = self.env, self.env.batch_size[0], self.n_agents
-        env.base_env.set_seed(self.seed)  # the same start states at every evaluation (the goals are fixed)
         finished = torch.zeros(B, dtype=torch.bool)
         group_reward, length = torch.zeros(B), torch.zeros(B)
         success = torch.zeros(B, dtype=torch.bool)
         landmark = torch.full((B, N), -1, dtype=torch.long)  # where each agent stood when it succeeded
         goal_hot = self.goal_space.multi_hot(self.world_goal).bool().unsqueeze(1)  # [B, 1, L]
-        mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
         td = env.reset()
-        with set_exploration_type(mode):
-            for t in range(self.max_steps):
-                td = env.step(policy(td))
-                nxt = td.get("next")
-                reward = nxt.get(keys.REWARD).squeeze(-1).cpu()
-                hit = (reward > 0) & (landmark < 0) & ~finished.unsqueeze(-1)
-                landmark = torch.where(hit, goal_landmark(nxt.get(keys.TOUCHES).cpu(), goal_hot), landmark)
-                done = nxt.get(keys.DONE).squeeze(-1).cpu() & ~finished
-                group_reward = torch.where(done, nxt.get(keys.EPISODE_REWARD).squeeze(-1).cpu().sum(-1), group_reward)
-                success = torch.where(done, nxt.get(keys.AGENT_TERMINATED).squeeze(-1).cpu().all(-1), success)
-                length = torch.where(done, torch.tensor(float(t + 1)), length)
-                finished |= done
-                if finished.all():
-                    break
-                td = step_mdp(td)  # no reset: every world plays exactly one episode
+        for t in range(self.max_steps):
+            td = env.step(policy(td))
+            nxt = td.get("next")
+            reward = nxt.get(keys.REWARD).squeeze(-1).cpu()
+            hit = (reward > 0) & (landmark < 0) & ~finished.unsqueeze(-1)
+            landmark = torch.where(hit, goal_landmark(nxt.get(keys.TOUCHES).cpu(), goal_hot), landmark)
+            done = nxt.get(keys.DONE).squeeze(-1).cpu() & ~finished
+            group_reward = torch.where(done, nxt.get(keys.EPISODE_REWARD).squeeze(-1).cpu().sum(-1), group_reward)
+            success = torch.where(done, nxt.get(keys.AGENT_TERMINATED).squeeze(-1).cpu().all(-1), success)
+            length = torch.where(done, torch.tensor(float(t + 1)), length)
+            finished |= done
+            if finished.all():
+                break
+            td = step_mdp(td)  # no reset: every world plays exactly one episode
         return self._measures(group_reward, success, length, landmark, prefix)
 
     def _measures(self, group_reward, success, length, landmark, prefix) -> dict[str, float]:
         gs, N = self.goal_space, self.n_agents
-        per_goal = lambda x: x.float().view(gs.n_goals, self.episodes).mean(-1)  # noqa: E731
-        reward_g, success_g, length_g = per_goal(group_reward), per_goal(success), per_goal(length)
+        reward_g, success_g, length_g = (self.per_goal(x.float()).mean(-1) for x in (group_reward, success, length))
         best_g = N * gs.rewards
         out = {
             f"{prefix}reward": float(reward_g.mean()),
@@ -113,7 +128,7 @@ class CoordinatedEvaluator:
     def _specialization(self, landmark: torch.Tensor) -> float:
         gs = self.goal_space
         shares = []
-        by_goal = landmark.view(gs.n_goals, self.episodes, self.n_agents)
+        by_goal = self.per_goal(landmark)
         for g in gs.goal_set_indices("cooperative").tolist():
             for n in range(self.n_agents):
                 ended = by_goal[g, :, n]

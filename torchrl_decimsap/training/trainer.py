@@ -4,7 +4,8 @@
                      the coordinator at every reset)
     -> coordinator.update(batch)        the game's matrices and the agents' samplers learn
     -> advantages (MultiAgentGAE) -> PPO epochs (per agent, own rewards)
-    -> every few iterations: the coordinated evaluation
+    -> every few iterations: the coordinated evaluation, and the authors' fixed-budget one (SPEC 6;
+       ``eval_authors``, :mod:`.authors_evaluation`)
     -> log (metrics.jsonl, wandb/csv) -> checkpoint
 
 Run directory: ``config.yaml`` (the composed config), ``provenance.json`` (code and versions of every start),
@@ -36,6 +37,7 @@ from tqdm import tqdm
 from ..config import TrainConfig, validate
 from ..learners import add_critic_inputs
 from ..measures import training_measures
+from .authors_evaluation import authors_evaluator
 from .checkpoint import load_checkpoint, save_checkpoint
 from .collection import make_collection
 from .components import Components, build, rng_state, set_rng_state
@@ -127,6 +129,7 @@ def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, itera
     if remaining <= 0:
         return
     collection = make_collection(cfg, c, remaining, worker_rng)
+    authors = authors_evaluator(cfg, c.goal_space, c.coordinator.observe_other_goals)
     bar = tqdm(total=cfg.total_frames, initial=frames, unit="fr", disable=not cfg.progress, dynamic_ncols=True)
     last_eval, start = {}, time.perf_counter() - wall
     try:
@@ -141,6 +144,8 @@ def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, itera
             last = frames >= cfg.total_frames
             if iteration % cfg.eval_every == 0 or last:
                 last_eval = c.evaluator.run(c.actor, cfg.eval_deterministic)
+                if authors is not None and (last or (iteration // cfg.eval_every) % cfg.eval_authors_every == 0):
+                    last_eval.update(authors.run(c.actor, cfg.eval_deterministic))
                 row.update(last_eval)
                 snapshot = strategy.snapshot()
                 if snapshot is not None:
