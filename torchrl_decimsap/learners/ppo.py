@@ -15,20 +15,31 @@
   each advantage is weighted by proximal / behaviour probability of its action, so that the behaviour policy's
   age no longer eats into the trust region (``algorithm.decoupled``: auto = with stale batches only);
 - optional adaptive KL penalty (the authors' RLlib setting: coefficient 0.2, target 0.01; x1.5 when the batch KL
-  exceeds twice the target, x0.5 when under half of it), on top of the clipped objective.
+  exceeds twice the target, x0.5 when under half of it), on top of the clipped objective;
+- recurrent (GRU) networks (SPEC.md section 5, "Recurrent"; :mod:`.recurrent`) learn by back-propagation through
+  time: the ``[B, T]`` batch is cut into chunks of ``sequence_length`` consecutive steps of one world (the last
+  chunk of each world padded with masked steps when ``T`` is not a multiple), a minibatch is
+  ``minibatch_size // sequence_length`` whole chunks (at least one), and the networks are unrolled over each chunk
+  from the hidden states stored at its first step (zeroed at episode starts inside it); GAE's values come from
+  the critic unrolled over the whole batch (:func:`~.recurrent.recurrent_values`). MLP networks learn from
+  minibatches of single transitions.
 """
 
 from __future__ import annotations
 
+from contextlib import contextmanager, nullcontext
+
 import torch
 from tensordict import TensorDictBase
 from torch import nn
+from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import ValueEstimators
 from torchrl.objectives.multiagent import IPPOLoss, MAPPOLoss
 
 from .. import keys
-from ..config import AlgorithmConfig
+from ..config import AlgorithmConfig, ModelConfig
 from .models import LOGITS, STATE_VALUE
+from .recurrent import RecurrentNet, recurrent_values
 
 VALID = keys.AGENT_MASK
 """The loss mask ``[..., N]``: the env's ``("agents", "mask")``, True on the agent's live steps."""
@@ -80,11 +91,20 @@ class PPOLearner(nn.Module):
         critic: the value network writing ``("agents", "state_value")``.
         stale: the batches are collected with older weights than the learner's (``algorithm.decoupled=auto``
             then uses the decoupled objective).
+        sequence_length: with recurrent networks, the steps of a chunk of back-propagation through time
+            (``model.sequence_length``; ``None``: its default). Ignored for MLP networks.
     """
 
-    def __init__(self, cfg: AlgorithmConfig, actor: nn.Module, critic: nn.Module, stale: bool = False):
+    def __init__(self, cfg: AlgorithmConfig, actor: nn.Module, critic: nn.Module, stale: bool = False,
+                 sequence_length: int | None = None):
         super().__init__()
         self.cfg = cfg
+        self.recurrent = any(isinstance(m, RecurrentNet) for m in (*actor.modules(), *critic.modules()))
+        self.sequence_length = ModelConfig.sequence_length if sequence_length is None else sequence_length
+        if isinstance(self.sequence_length, bool) or not isinstance(self.sequence_length, int) \
+                or self.sequence_length < 1:
+            raise ValueError(f"sequence_length={sequence_length!r} is not allowed; allowed: an integer >= 1")
+        self._recurrent_critic = critic if isinstance(critic, RecurrentNet) else None
         self.decoupled = cfg.decoupled == "always" or (cfg.decoupled == "auto" and stale)
         loss_cls = IPPOKLLoss if cfg.name == "ippo" else MAPPOKLLoss
         self.loss = loss_cls(
@@ -113,11 +133,39 @@ class PPOLearner(nn.Module):
         if STATE_VALUE in batch.keys(True):  # a recurrent critic also ran during collection: recompute
             del batch[STATE_VALUE]
         with torch.no_grad():
-            self.loss.value_estimator(batch, params=self.loss.critic_network_params.detach(),
-                                      target_params=self.loss.target_critic_network_params)
+            if self._recurrent_critic is not None:  # values unrolled over the batch's time dim
+                recurrent_values(self._recurrent_critic, batch)
+                with _from_stored_values(self.loss.value_estimator):
+                    self.loss.value_estimator(batch)
+            else:
+                self.loss.value_estimator(batch, params=self.loss.critic_network_params.detach(),
+                                          target_params=self.loss.target_critic_network_params)
         if cfg.normalize_advantage:  # over the agents' live steps only
             batch.set(ADVANTAGE, standardize(batch.get(ADVANTAGE), batch.get(VALID)))
-        flat = batch.select(*self._minibatch_keys).reshape(-1)
+        if self.recurrent:  # minibatches of whole chunks [chunks, L], the networks unrolled over each
+            flat = self._chunks(batch.select(*self._minibatch_keys))
+            size = max(1, cfg.minibatch_size // flat.batch_size[1])
+            mode = set_recurrent_mode(True)
+        else:  # minibatches of single transitions
+            flat = batch.select(*self._minibatch_keys).reshape(-1)
+            size, mode = cfg.minibatch_size, nullcontext()
+        with mode:
+            return self._epochs(flat, size, generator)
+
+    def _chunks(self, data: TensorDictBase) -> TensorDictBase:
+        """``[B, T]`` -> ``[B * ceil(T / L), L]``: each world's steps cut into chunks of ``L = min(sequence_length,
+        T)`` consecutive steps; a last chunk that ``T`` does not fill is padded with masked steps (zeros: not
+        valid, no episode start), which come after the real ones and so change nothing in them."""
+        b, t = data.batch_size
+        length = min(self.sequence_length, t)
+        pad = -t % length
+        if pad:
+            data = torch.cat([data, data[:, :pad].clone().zero_()], 1)
+        return data.reshape(b * (t + pad) // length, length)
+
+    def _epochs(self, flat: TensorDictBase, size: int, generator: torch.Generator | None) -> dict:
+        """The epochs over ``flat`` (``[M]`` transitions or ``[M, L]`` chunks), minibatches of ``size`` of them."""
+        cfg = self.cfg
         if self.decoupled:
             self._centre_on_proximal(flat)
         n = flat.batch_size[0]
@@ -125,8 +173,8 @@ class PPOLearner(nn.Module):
         count, kls = 0, []
         for _ in range(cfg.epochs):
             order = torch.randperm(n, generator=generator)
-            for start in range(0, n - cfg.minibatch_size + 1, cfg.minibatch_size):
-                mb = flat[order[start : start + cfg.minibatch_size]]
+            for start in range(0, n - size + 1, size):
+                mb = flat[order[start : start + size]]
                 out = self.loss(mb)
                 loss = out["loss_objective"] + out["loss_critic"]
                 if "loss_entropy" in out.keys():
@@ -171,3 +219,14 @@ class PPOLearner(nn.Module):
         kl = torch.distributions.kl_divergence(old, self.loss.last_dist)
         valid = mb.get(VALID).reshape(kl.shape)
         return (kl * valid).sum() / valid.sum().clamp(min=1)
+
+
+@contextmanager
+def _from_stored_values(estimator):
+    """GAE from the values already in the batch (its value network set aside meanwhile)."""
+    net = estimator.value_network
+    estimator.value_network = None
+    try:
+        yield estimator
+    finally:
+        estimator.value_network = net

@@ -99,7 +99,7 @@ def build(cfg: TrainConfig, num_envs: int | None = None) -> Components:
     e, m = cfg.env, cfg.model
     col = build_collection(cfg, num_envs or e.num_envs)
     stale = cfg.collector.workers > 0 and cfg.collector.overlap  # batches one update old
-    learner = PPOLearner(cfg.algorithm, col.actor, col.critic, stale=stale)
+    learner = PPOLearner(cfg.algorithm, col.actor, col.critic, stale=stale, sequence_length=m.sequence_length)
     evaluator = CoordinatedEvaluator(e.layout, e.n_agents, col.coordinator.goal_space, cfg.eval_episodes,
                                      e.max_steps, col.coordinator.observe_other_goals, seed=seed("evaluation"),
                                      device=cfg.device, recurrent_hidden=m.hidden if m.name == "gru" else 0)
