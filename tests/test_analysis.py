@@ -77,9 +77,15 @@ def test_report_filter_errors():
     assert parse_where(["beta=4", "schedule=minibatch"]) == {"beta": "4", "schedule": "minibatch"}
 
 
-def test_report_needs_complete_runs(tmp_path):
-    with pytest.raises(FileNotFoundError, match="no complete run"):
+def test_report_needs_runs(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no run"):
         load_runs(tmp_path)
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "config.yaml").write_text("seed: 0\n")  # started, killed before its first row: skipped
+    with pytest.raises(FileNotFoundError, match="no run"):
+        load_runs(tmp_path)
+    with pytest.raises(FileNotFoundError, match="no such folder"):
+        load_runs(tmp_path / "missing")
 
 
 def test_slurm_launcher_config_composes():
@@ -105,3 +111,16 @@ def test_methods_are_named_by_any_key_that_differs():
     assert parse_where(["coordinator.alpha=0.05"]) == {"coordinator.alpha": "0.05"}
     with pytest.raises(ValueError, match="coordinator.alfa"):
         parse_where(["coordinator.alfa=0.05"])
+
+
+def test_curves_of_a_method_are_compared_at_the_same_env_steps():
+    """Seeds read from a run directory (every row) and from an export (every 10th training row), or cut off at
+    different points, are averaged at the env steps every seed logged; a missing value (None) is NaN there."""
+    from torchrl_decimsap.analysis.report import _aligned
+
+    every = {f: float(f) for f in range(1, 31)}
+    tenth = {f: 2.0 * f for f in (1, 10, 20, 30)}
+    short = {f: None if f == 10 else 0.0 for f in range(1, 16)}
+    frames, values = _aligned([every, tenth, short])
+    assert frames.tolist() == [1, 10]
+    assert values[:2].tolist() == [[1.0, 10.0], [2.0, 20.0]] and values[2, 0] == 0.0 and math.isnan(values[2, 1])

@@ -1,4 +1,12 @@
-"""Run directories as data: the complete runs under some folders, named by the config keys that tell them apart.
+"""Runs as data: the run directories and the exports (:mod:`.export`) under some folders, each a :class:`Run`,
+named by the config keys that tell them apart.
+
+A :class:`Run` is the same record whichever it came from, so the report does not care: a run directory gives
+every row; an export gives every evaluation row and every 10th training row (floats to 4 significant digits),
+with the statistics the report takes over training rows (:data:`AGGREGATES`) computed from every row at export
+time, so tables from an export equal those from the run directory up to the rounding. A run is *finished* when
+it has ``summary.json`` and reached its ``total_frames``; an unfinished run (killed, or still going) is loaded
+too, marked so (``finished``, ``frames`` reached), and the report keeps it apart from the finished ones.
 
 A run's *method* is named by the config keys whose values differ between the runs found (seed and bookkeeping
 aside): short names for the usual ones (:data:`FIELDS`: ``coordinator=gcg``, ``beta=4.0``), dotted paths for any
@@ -9,7 +17,7 @@ from __future__ import annotations
 
 import json
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -62,14 +70,60 @@ def method_keys(configs: list[dict]) -> list[str]:
 
 
 @dataclass
-
-
 class Run:
+    """One run: its config, rows (dicts as in ``metrics.jsonl``, None for NaN), ``summary.json`` (empty when
+    unfinished) and where it came from (``source``: ``"run"`` a run directory, ``"export"`` an export file)."""
+
     path: Path
     config: dict
     rows: list[dict]
     summary: dict
     method: str = ""
+    finished: bool = True
+    provenance: list = field(default_factory=list)
+    source: str = "run"
+    name: str = ""
+    stride: int = 1
+    """Training rows kept: every row (1, a run directory) or every ``stride``-th (an export)."""
+    aggregates: dict = field(default_factory=dict)
+    """Statistics over every training row, computed at export time (:func:`aggregates`); empty for a run dir."""
+    smoothed: dict | None = None
+    """An export's co-evolution curves: ``iteration``, ``frames`` and per ``train/goal/...`` key the trailing
+    mean over :data:`SMOOTH` iterations at each kept training row; None for a run directory (computed from rows)."""
+    matrices: dict | None = None
+    """An export's strategy snapshots at a few points (:func:`snapshots`); None for a run directory."""
+
+    def __post_init__(self):
+        self.name = self.name or Path(self.path).name
+
+    @property
+    def frames(self) -> int:
+        """Env steps reached (the budget for a finished run)."""
+        return int(self.summary.get("frames") or (self.rows[-1]["frames"] if self.rows else 0))
+
+    @property
+    def total_frames(self) -> int | None:
+        return self.config.get("total_frames")
+
+    @property
+    def wall_time(self) -> float:
+        value = self.summary.get("wall_time_s") if self.summary else None
+        return float(value if value is not None else (self.rows[-1].get("wall_time_s") or 0.0) if self.rows else 0.0)
+
+    @property
+    def commits(self) -> list[str]:
+        """The git commits of the run's starts (one per start and resume), each once, in order."""
+        return list(dict.fromkeys(r.get("commit") for r in self.provenance if r.get("commit")))
+
+    @property
+    def dirty(self) -> bool | None:
+        """Whether any start ran from a modified work tree (None when unknown)."""
+        flags = [r.get("dirty") for r in self.provenance if r.get("dirty") is not None]
+        return any(flags) if flags else None
+
+    def train_rows(self) -> list[dict]:
+        """The rows holding training measures (an export's eval-only rows aside)."""
+        return [r for r in self.rows if any(k.startswith("train/") for k in r)]
 
 
 def _get(config: dict, path: tuple):
@@ -106,22 +160,60 @@ def _matches(config: dict, where: dict[str, str]) -> bool:
     return all(same(_get(config, _key_path(f)), v) for f, v in where.items())
 
 
-def load_runs(*roots: str | Path, where: list[str] | None = None) -> list[Run]:
-    """Every complete run under ``roots`` (those whose config matches every ``FIELD=VALUE`` of ``where``), each
-    named by the fields that vary between them."""
+def _finished(config: dict, summary: dict | None, rows: list[dict]) -> bool:
+    """A run is finished when it wrote ``summary.json`` and reached its budget (``total_frames``)."""
+    reached = (summary or {}).get("frames") or (rows[-1]["frames"] if rows else 0)
+    return summary is not None and reached >= (config.get("total_frames") or 0)
+
+
+def load_run_dir(path: str | Path) -> Run:
+    """The run in a run directory (finished or not): every row of ``metrics.jsonl``."""
     import yaml
+
+    path = Path(path)
+    config = yaml.safe_load((path / "config.yaml").read_text())
+    summary = json.loads((path / "summary.json").read_text()) if (path / "summary.json").exists() else None
+    provenance = json.loads((path / "provenance.json").read_text()) if (path / "provenance.json").exists() else []
+    rows = read_metrics(path)
+    return Run(path, config, rows, summary or {}, finished=_finished(config, summary, rows), provenance=provenance)
+
+
+def run_dirs(root: str | Path) -> list[Path]:
+    """The run directories at or under ``root`` (a folder with ``config.yaml`` and ``metrics.jsonl``; Hydra's
+    ``.hydra`` records aside), in Hydra's job order."""
+    root = Path(root)
+    found = [p.parent for p in root.glob("**/metrics.jsonl") if (p.parent / "config.yaml").exists()]
+    return sorted({p for p in found if ".hydra" not in p.parts}, key=_natural)
+
+
+def export_files(root: str | Path) -> list[Path]:
+    """The exports (:mod:`.export`) at or under ``root``."""
+    from .export import SUFFIX
+
+    root = Path(root)
+    if root.is_file():
+        return [root] if root.name.endswith(SUFFIX) else []
+    return sorted(root.glob(f"**/*{SUFFIX}"), key=_natural)
+
+
+def load_runs(*roots: str | Path, where: list[str] | None = None) -> list[Run]:
+    """Every run (finished or not) under ``roots``, from run directories and exports alike, whose config matches
+    every ``FIELD=VALUE`` of ``where``, each named by the fields that vary between them. A run without a row
+    yet is skipped."""
+    from .export import SUFFIX, load_export
 
     conditions = parse_where(where)
     runs = []
     for root in roots:
-        for summary in sorted(Path(root).glob("**/summary.json"), key=_natural):
-            path = summary.parent
-            config = yaml.safe_load((path / "config.yaml").read_text())
-            if _matches(config, conditions):
-                runs.append(Run(path, config, read_metrics(path), json.loads(summary.read_text())))
+        if not Path(root).exists():
+            raise FileNotFoundError(f"{root}: no such folder or file")
+        found = [load_run_dir(p) for p in run_dirs(root)] if Path(root).is_dir() else []
+        found += [load_export(p) for p in export_files(root)]
+        runs += [r for r in found if r.rows and _matches(r.config, conditions)]
+    runs = _one_per_run(runs)
     if not runs:
-        raise FileNotFoundError(f"no complete run (a folder with summary.json) under {[str(r) for r in roots]}"
-                                + (f" matching {where}" if where else ""))
+        raise FileNotFoundError(f"no run (a run directory with metrics.jsonl and config.yaml, or an export "
+                                f"*{SUFFIX}) under {[str(r) for r in roots]}" + (f" matching {where}" if where else ""))
     varying = method_keys([r.config for r in runs])
     for r in runs:
         r.method = ", ".join(f"{f}={_get(r.config, _key_path(f))}" for f in varying
@@ -129,14 +221,66 @@ def load_runs(*roots: str | Path, where: list[str] | None = None) -> list[Run]:
     return runs
 
 
+def _one_per_run(runs: list[Run]) -> list[Run]:
+    """One record per run: a run found both as a run directory and as an export (the same first start and seed)
+    is kept once, from its run directory (every row)."""
+    import warnings
+
+    first: dict[tuple, int] = {}
+    keep: list[Run | None] = list(runs)
+    for i, r in enumerate(runs):
+        if not r.provenance:
+            continue
+        key = (r.provenance[0].get("time"), r.provenance[0].get("host"), r.config.get("seed"), r.name)
+        if key not in first:
+            first[key] = i
+            continue
+        j = first[key]
+        kept, dropped = (i, j) if r.source == "run" and runs[j].source == "export" else (j, i)
+        warnings.warn(f"{runs[dropped].path} and {runs[kept].path} hold the same run; reading {runs[kept].path}",
+                      stacklevel=3)
+        keep[dropped], first[key] = None, kept
+    return [r for r in keep if r is not None]
+
+
+UNFINISHED = " (unfinished)"
+"""Appended to a method's name for the group of its unfinished runs (:func:`by_method`)."""
+
+
 def by_method(runs: list[Run]) -> dict[str, list[Run]]:
+    """Runs per method, the unfinished runs of a method in a group of their own (``<method> (unfinished)``)."""
     out: dict[str, list[Run]] = {}
     for r in runs:
-        out.setdefault(r.method, []).append(r)
+        out.setdefault(r.method + ("" if r.finished else UNFINISHED), []).append(r)
     return out
 
 
+SMOOTH = 10
+"""Iterations in the trailing mean of the co-evolution curves."""
+
+AGGREGATES = {"final": (None,), "mean_last": (20,), "at_fraction": (10,)}
+"""What an export precomputes over every training row, per training key (:func:`aggregates`): the last value,
+the mean of the last 20 values, the mean of the last 10 values up to each of :data:`FRACTIONS`."""
+
+FRACTIONS = (0.25, 0.5, 0.75, 1.0)
+
+
+def _aggregate(run: Run, kind: str, key: str, *args) -> float | None:
+    """The export's precomputed value (None when not precomputed, e.g. an eval key: every eval row is kept)."""
+    node = run.aggregates.get(kind)
+    for a in args:
+        node = node.get(str(a)) if isinstance(node, dict) else None
+    if not isinstance(node, dict) or key not in node:
+        return None
+    value = node[key]
+    return float("nan") if value is None else float(value)
+
+
 def final(run: Run, key: str) -> float:
+    """The last value of ``key`` logged (NaN if none)."""
+    pre = _aggregate(run, "final", key)
+    if pre is not None:
+        return pre
     values = [r[key] for r in run.rows if r.get(key) is not None]
     return float(values[-1]) if values else float("nan")
 
@@ -148,25 +292,97 @@ def _nan_stats(values: list[float]) -> tuple[float, float]:
 
 
 def _mean_last(run: Run, key: str, n: int = 20) -> float:
+    """Mean of the last ``n`` values of ``key`` logged (NaN if none)."""
+    pre = _aggregate(run, "mean_last", key, n)
+    if pre is not None:
+        return pre
     values = [r[key] for r in run.rows if r.get(key) is not None]
     return float(np.mean(values[-n:])) if values else float("nan")
 
 
 def at_fraction(run: Run, key: str, fraction: float, n: int = 10) -> float:
     """Mean of ``key`` over the last ``n`` rows logged up to ``fraction`` of the run's env steps (NaN if none)."""
+    pre = _aggregate(run, "at_fraction", key, n, fraction)
+    if pre is not None:
+        return pre
     limit = fraction * run.rows[-1]["frames"]
     values = [r[key] for r in run.rows if r["frames"] <= limit + 1 and r.get(key) is not None and r[key] == r[key]]
     return float(np.mean(values[-n:])) if values else float("nan")
 
 
-def _snapshots(run: Run) -> dict | None:
-    """A run's strategy snapshots (``snapshots.pt``; earlier versions: ``gcg_matrices.pt``), or None."""
-    if (run.path / "snapshots.pt").exists():
-        return torch.load(run.path / "snapshots.pt", weights_only=False)
-    if (run.path / "gcg_matrices.pt").exists():
-        old = torch.load(run.path / "gcg_matrices.pt", weights_only=False)
-        return {"iteration": old["iteration"], "frames": old["frames"], "snapshots": old["matrices"]}
-    return None
+def aggregate_keys(rows: list[dict]) -> list[str]:
+    """The training keys an export precomputes statistics of: every key of a training row but the per-goal ones
+    (the co-evolution curves keep those) and the counters."""
+    keys = dict.fromkeys(k for r in rows for k in r)
+    return [k for k in keys if not k.startswith(("eval/", "train/goal/")) and k not in ("iteration", "frames")]
+
+
+def aggregates(run: Run) -> dict:
+    """:data:`AGGREGATES` of every :func:`aggregate_keys` key, over every row of ``run`` (a run directory)."""
+    keys = aggregate_keys(run.rows)
+    return {"final": {k: final(run, k) for k in keys},
+            "mean_last": {str(n): {k: _mean_last(run, k, n) for k in keys} for n in AGGREGATES["mean_last"]},
+            "at_fraction": {str(n): {str(f): {k: at_fraction(run, k, f, n) for k in keys} for f in FRACTIONS}
+                            for n in AGGREGATES["at_fraction"]}}
+
+
+def _smooth(values, window: int = SMOOTH) -> np.ndarray:
+    """Trailing mean over ``window`` rows, ignoring NaN (a goal nobody held in a batch)."""
+    import pandas as pd
+
+    return pd.Series(np.asarray(values, dtype=float)).rolling(window, min_periods=1).mean().to_numpy()
+
+
+def coevolution_keys(run: Run) -> list[str]:
+    """The per-goal training keys (``train/goal/<goal>/alignment`` and ``.../reward``) of a run."""
+    if run.smoothed is not None:
+        return [k for k in run.smoothed if k.startswith("train/goal/")]
+    return [k for k in dict.fromkeys(k for r in run.rows for k in r) if k.startswith("train/goal/")]
+
+
+def coevolution(run: Run, key: str) -> tuple[np.ndarray, np.ndarray]:
+    """Env steps and the trailing mean over :data:`SMOOTH` iterations of a per-goal training key (NaN where the
+    goal was held in none of them): from every row of a run directory, or an export's precomputed curve (at its
+    kept training rows)."""
+    if run.smoothed is not None:
+        values = run.smoothed.get(key)
+        n = len(run.smoothed["frames"])
+        return (np.array(run.smoothed["frames"]),
+                np.array([np.nan if v is None else v for v in values] if values is not None else [np.nan] * n, float))
+    rows = run.train_rows()
+    return (np.array([r["frames"] for r in rows]),
+            _smooth([np.nan if r.get(key) is None else r[key] for r in rows]))
+
+
+def snapshots(run: Run) -> dict | None:
+    """A run's strategy snapshots (gcg: the matrices ``[N, G, M]``): ``iteration``, ``frames``, ``snapshots``
+    (tensors), ``index`` (each one's position among the ``count`` the run kept: an export keeps a few). From an
+    export, or the run directory's ``snapshots.pt`` (earlier versions: ``gcg_matrices.pt``); None if it has none."""
+    if run.matrices is not None:
+        return run.matrices
+    path = Path(run.path)
+    try:
+        if (path / "snapshots.pt").exists():
+            record = torch.load(path / "snapshots.pt", weights_only=False)
+        elif (path / "gcg_matrices.pt").exists():
+            old = torch.load(path / "gcg_matrices.pt", weights_only=False)
+            record = {"iteration": old["iteration"], "frames": old["frames"], "snapshots": old["matrices"]}
+        else:
+            return None
+    except Exception:  # noqa: BLE001 - a run still going may be writing it
+        return None
+    if not record["snapshots"]:
+        return None
+    k = len(record["snapshots"])
+    return {**record, "index": list(range(k)), "count": k}
+
+
+_snapshots = snapshots  # the earlier name
+
+
+def snapshot_at(record: dict, index: int) -> int:
+    """The position in ``record`` of the snapshot kept nearest to the run's ``index``-th one."""
+    return min(range(len(record["index"])), key=lambda i: abs(record["index"][i] - index))
 
 
 def _goal_names(run: Run) -> list[str]:
