@@ -124,3 +124,136 @@ def test_curves_of_a_method_are_compared_at_the_same_env_steps():
     frames, values = _aligned([every, tenth, short])
     assert frames.tolist() == [1, 10]
     assert values[:2].tolist() == [[1.0, 10.0], [2.0, 20.0]] and values[2, 0] == 0.0 and math.isnan(values[2, 1])
+
+
+def _fake_run(name, authors, strategy="gcg", layout="landmarks6", seed=0, provenance=None):
+    """A finished run of 400 env steps by hand: an evaluation every 100 env steps (ours: 0.5, 0.6, 0.7, 0.8), the
+    authors' measure (SPEC 6) only where ``authors`` has a value (``{frames: value}``), as the trainer logs it."""
+    rows = [{"iteration": i, "frames": 100 * i, "train/alignment": 0.5, "eval/reward_normalized": 0.4 + 0.1 * i}
+            for i in range(1, 5)]
+    for r in rows:
+        if r["frames"] in authors:
+            r["eval/reward_normalized_authors"] = authors[r["frames"]]
+    config = {"seed": seed, "total_frames": 400, "beta": 2.0, "coordinator": {"strategy": strategy},
+              "env": {"layout": layout, "goal_set": "all", "n_agents": 2}}
+    return Run(Path(name), config, rows, {"frames": 400, "wall_time_s": 1.0}, method=strategy,
+               provenance=provenance or [])
+
+
+def test_paper_reference_for_six_landmarks_beta_2_only():
+    """SPEC 8: the paper's final values (authors' measure) for 6 landmarks, beta 2; none for 3 landmarks, another
+    beta, cooperative goals only, or an aligned baseline at another target than its default 50 %."""
+    from dataclasses import asdict
+
+    from torchrl_decimsap.analysis.paper import paper_cell, paper_reference
+
+    ref = lambda *o: paper_reference(asdict(compose_config(list(o))))  # noqa: E731
+    assert ref("experiment=main_6landmarks", "coordinator=gcg") == (0.9144, 0.0044, 42_600_000)
+    assert ref("experiment=main_6landmarks", "coordinator=independent") == (0.8277, 0.0436, 42_600_000)
+    assert ref("experiment=main_6landmarks", "coordinator=centralized") == (0.9166, None, 42_600_000)
+    assert ref("experiment=main_6landmarks", "coordinator=aligned") == (0.9133, 0.0027, 42_600_000)
+    assert ref("experiment=main_6landmarks", "coordinator=aligned", "coordinator.target_alignment=0.5") is not None
+    assert ref("experiment=main_6landmarks", "coordinator=aligned", "coordinator.p=0.5") is None
+    assert ref("experiment=main_6landmarks", "coordinator=aligned", "coordinator.target_alignment=0.8") is None
+    assert ref("experiment=main_3landmarks", "coordinator=gcg") is None
+    assert ref("experiment=main_6landmarks", "coordinator=gcg", "beta=8") is None
+    assert ref("experiment=main_6landmarks", "coordinator=gcg", "env.goal_set=cooperative") is None
+    assert ref("experiment=main_6landmarks", "coordinator=both_goals") is None
+    assert paper_cell((0.9144, 0.0044, 42_600_000)) == "0.9144 +- 0.0044 at 42.6 M"
+    assert paper_cell((0.9166, None, 42_600_000)) == "0.9166 at 42.6 M" and paper_cell(None) == "n/a"
+
+
+def test_authors_measure_and_first_reach_by_hand():
+    """The method table's final authors' measure (the last value logged, NaN-safe) and, against the paper's gcg
+    mean 0.9144, the env steps at which each seed first reaches it."""
+    from torchrl_decimsap.analysis.paper import first_reach
+    from torchrl_decimsap.analysis.report import method_table, table_lines
+
+    gcg = [_fake_run("s0", {100: 0.90, 300: 0.92, 400: 0.91}, seed=0),  # reaches 0.9144 at 300, final 0.91
+           _fake_run("s1", {100: 0.95, 400: 0.93}, seed=1),  # at 100, final 0.93
+           _fake_run("s2", {100: 0.80, 400: 0.85}, seed=2)]  # never: max 0.85, final 0.85
+    assert first_reach(gcg[0], 0.9144) == (300, 0.92) and first_reach(gcg[2], 0.9144) == (None, 0.85)
+    assert first_reach(gcg[0], 0.90) == (100, 0.92)  # at least the value: equal counts
+    half = [_fake_run("h0", {400: 0.95}, "centralized", seed=0), _fake_run("h1", {}, "centralized", seed=1),
+            _fake_run("h2", {400: 0.90}, "centralized", seed=2)]  # one seed without the measure
+    first, never = first_reach(half[1], 0.9)
+    assert first is None and math.isnan(never)
+    three = _fake_run("t0", {}, layout="landmarks3")
+    three.method = "gcg 3 landmarks"
+    groups = {"gcg": gcg, "centralized": half, "gcg 3 landmarks": [three]}
+    table = method_table(groups, reps=200)
+    row = table["gcg"]
+    finals = np.array([0.91, 0.93, 0.85])
+    assert row["authors_runs"] == 3 and row["authors_mean"] == pytest.approx(finals.mean())
+    assert row["authors_std"] == pytest.approx(finals.std()) and row["authors_iqm"] == pytest.approx(finals.mean())
+    assert row["mean"] == pytest.approx(0.8)  # ours, beside it, unchanged
+    assert row["paper"] == (0.9144, 0.0044, 42_600_000)
+    assert row["first_reach"] == [(0, 300, 0.92), (1, 100, 0.95), (2, None, 0.85)]
+    assert table["centralized"]["authors_runs"] == 2
+    assert table["centralized"]["authors_mean"] == pytest.approx(0.925)
+    none = table["gcg 3 landmarks"]
+    assert none["authors_runs"] == 0 and math.isnan(none["authors_mean"]) and none["paper"] is None
+    lines = table_lines(table)
+    assert "| authors' measure: IQM [95 % CI] | mean +- std | paper (authors' measure) |" in lines[0]
+    assert lines[0].endswith("| first reaches the paper's value |")
+    assert all(line.count("|") == lines[0].count("|") for line in lines)
+    gcg_line, central_line, none_line = lines[2:]
+    assert gcg_line.startswith("| gcg | 3 | 3 of 3 | 0.800 [0.800, 0.800] | 0.800 +- 0.000 |")
+    assert "| 0.897 [0.850, 0.930] | 0.897 +- 0.034 | 0.9144 +- 0.0044 at 42.6 M |" in gcg_line
+    assert gcg_line.endswith("| median 300 (seed 0: 300, seed 1: 100, seed 2: not reached (max 0.850)) |")
+    assert "(2 of 3 runs) | 0.925 +- 0.025 | 0.9166 at 42.6 M |" in central_line  # reach 0.9166: seed 0 only
+    assert central_line.endswith("| median not reached (seed 0: 400, seed 1: not logged, seed 2: not reached "
+                                 "(max 0.900)) |")
+    assert "| 0.800 +- 0.000 | n/a | n/a | n/a |" in none_line and none_line.endswith("| n/a |")
+    # no method with a reference: no paper columns
+    alone = table_lines(method_table({"gcg 3 landmarks": groups["gcg 3 landmarks"]}, reps=50))
+    assert "paper" not in alone[0] and alone[1].count("---") == 11 and " n/a | n/a | " in alone[2]
+
+
+def test_commit_line_by_hand():
+    """The code the runs were made with (provenance.json): one commit, several, a resume at another commit, a
+    modified work tree, no provenance."""
+    from torchrl_decimsap.analysis.report import provenance_line
+
+    a, b = "a" * 7 + "1" * 33, "b" * 7 + "2" * 33
+    start = lambda commit, dirty=False: {"commit": commit, "dirty": dirty, "time": "t"}  # noqa: E731
+    clean = [_fake_run(f"s{i}", {}, provenance=[start(a)]) for i in range(3)]
+    assert provenance_line(clean) == "Code: all 3 runs at commit aaaaaaa."
+    mixed = clean[:2] + [_fake_run("s2", {}, provenance=[start(a), start(b, True)])]
+    assert provenance_line(mixed) == (
+        "Code: commit aaaaaaa (3 runs), commit bbbbbbb (1 run); resumed at another commit than started: "
+        "s2 (aaaaaaa -> bbbbbbb); **from a modified work tree**: 1 of 3 runs (not reproducible from the commit "
+        "alone).")
+    unknown = provenance_line(clean[:1] + [_fake_run("x", {})])
+    assert unknown == ("Code: commit aaaaaaa (1 run), commit unknown (no git checkout or no provenance) (1 run); "
+                       "work tree state unknown for 1 run.")
+
+
+def test_report_with_the_paper_columns(tmp_path):
+    """A report on run directories written by hand (6 landmarks, beta 2): the paper's columns, the commit line and
+    the figure of the authors' measure."""
+    import json
+
+    import yaml
+
+    from torchrl_decimsap.training.logging import write_metrics
+
+    commit = "c" * 40
+    runs = [_fake_run("0_gcg_s0", {100: 0.90, 300: 0.92, 400: 0.91}, seed=0),
+            _fake_run("1_gcg_s1", {100: 0.95, 400: 0.93}, seed=1),
+            _fake_run("2_independent_s0", {400: 0.80}, "independent", seed=0)]
+    for r in runs:
+        d = tmp_path / r.name
+        d.mkdir()
+        (d / "config.yaml").write_text(yaml.safe_dump(r.config))
+        write_metrics(d, r.rows)
+        (d / "summary.json").write_text(json.dumps(r.summary))
+        (d / "provenance.json").write_text(json.dumps([{"commit": commit, "dirty": False, "time": r.name}]))
+    text = write_report([tmp_path], tmp_path / "report.md", reps=100).read_text()
+    assert ("| coordinator=gcg | 2 | 2 of 2 | 0.800 [0.800, 0.800] | 0.800 +- 0.000 | 0.920 [0.910, 0.930] | "
+            "0.920 +- 0.010 | 0.9144 +- 0.0044 at 42.6 M |") in text
+    assert "| median 200 (seed 0: 300, seed 1: 100) |" in text
+    assert "| 0.800 [0.800, 0.800] | 0.800 +- 0.000 | 0.8277 +- 0.0436 at 42.6 M |" in text
+    assert "| median not reached (seed 0: not reached (max 0.800)) |" in text
+    assert "Code: all 3 runs at commit ccccccc." in text
+    assert (tmp_path / "report_figures" / "curves_authors.png").stat().st_size > 1000

@@ -158,12 +158,19 @@ def test_report_reads_exports_to_the_same_numbers(sweep, exported, tmp_path):
     for a, b in zip(from_dirs, from_exports):  # per run: the final values, to 4 significant digits
         assert b.rows[-1]["iteration"] == a.rows[-1]["iteration"]
         for key in ("eval/reward_normalized", "eval/specialization", "eval/success_rate", "train/alignment",
-                    "train/reward_normalized"):
+                    "train/reward_normalized", "eval/reward_normalized_authors", "train/reward_normalized_authors"):
             assert final(b, key) == pytest.approx(r4(final(a, key)), nan_ok=True), (a.name, key)
         assert _mean_last(b, "train/alignment") == pytest.approx(r4(_mean_last(a, "train/alignment")), nan_ok=True)
         for f in (0.25, 0.5, 0.75, 1.0):
             assert at_fraction(b, "train/alignment", f) == pytest.approx(
                 r4(at_fraction(a, "train/alignment", f)), nan_ok=True)
+    # the authors' measure (SPEC 6) at every 4th evaluation (iteration 16) and at the end, in exports as in dirs
+    authors = [(r["iteration"], r["eval/reward_normalized_authors"]) for r in from_dirs[0].rows
+               if "eval/reward_normalized_authors" in r]
+    assert [i for i, _ in authors] == [16, 25] and math.isfinite(final(from_dirs[0], "eval/reward_normalized_authors"))
+    assert [(r["iteration"], r["eval/reward_normalized_authors"]) for r in from_exports[0].rows
+            if r.get("eval/reward_normalized_authors") is not None] == [(i, r4(v)) for i, v in authors]
+    assert math.isnan(final(from_exports[2], "eval/reward_normalized_authors"))  # killed before iteration 16
     # the report's tables: the same numbers up to the rounding
     table_dirs = report.method_table(by_method(from_dirs), reps=200)
     table_exports = report.method_table(by_method(from_exports), reps=200)
@@ -184,7 +191,8 @@ def test_report_reads_exports_to_the_same_numbers(sweep, exported, tmp_path):
         out = report.write_report([root], tmp_path / name / "report.md", reps=200)
         texts[name] = out.read_text()
         figures = out.parent / "report_figures"
-        for fig in ("curves.png", "specialization.png", "coevolution_gcg.png", "coevolution_gcg__unfinished.png"):
+        for fig in ("curves.png", "curves_authors.png", "specialization.png", "coevolution_gcg.png",
+                    "coevolution_gcg__unfinished.png"):
             assert (figures / fig).stat().st_size > 1000, (name, fig)
         for label in ("early", "middle", "end"):
             assert len(list(figures.glob(f"gcg_matrices_*_{label}.png"))) == 3, (name, label)
@@ -209,7 +217,14 @@ def test_report_runs_on_the_committed_sample_of_an_export(tmp_path, capsys):
     assert "| coordinator=gcg | 1 | 1 of 2 |" in text and "| coordinator=independent | 1 | 1 of 1 |" in text
     assert "| coordinator=gcg (unfinished) | 1 | **unfinished**: 1 of 2 at" in text
     figures = tmp_path / "report_figures"
-    for fig in ("curves.png", "specialization.png", "coevolution_coordinator_gcg.png",
+    # the authors' measure beside ours (n/a where the run stopped before it was evaluated), no paper columns (3
+    # landmarks), the commit the sample was made with
+    assert "| authors' measure: IQM [95 % CI] | mean +- std |" in text and "first reaches" not in text
+    assert "| coordinator=gcg | 1 | 1 of 2 | 0.000 [0.000, 0.000] | 0.000 +- 0.000 | 0.000 [0.000, 0.000] | " in text
+    assert "| 0.000 [0.000, 0.000] | 0.000 +- 0.000 | n/a | n/a | 0.111 +- 0.000 |" in text  # the unfinished seed
+    assert ("Code: all 3 runs at commit 7daae1b; **from a modified work tree**: 3 of 3 runs (not reproducible from "
+            "the commit alone).") in text
+    for fig in ("curves.png", "curves_authors.png", "specialization.png", "coevolution_coordinator_gcg.png",
                 "coevolution_coordinator_independent.png", "gcg_matrices_0_gcg_s0_middle.png"):
         assert (figures / fig).stat().st_size > 1000, fig
     with gzip.open(files[0], "rt") as f:  # the committed format is the one this package writes

@@ -10,8 +10,11 @@ short of ``total_frames``) are reported in a group of their own per method, ``<m
 env steps they reached; the table says how many seeds of each method finished. A run's method is
 named by the config keys that differ between the runs found (seed aside; :mod:`.runs`), e.g. ``coordinator=gcg``,
 ``beta=4.0`` or ``coordinator.alpha=0.05``. The report holds a table of final numbers per method (evaluation normalised reward as IQM with a
-95 % stratified-bootstrap CI and mean +- std over seeds, training alignment, specialization, env steps and wall
-time), the evaluation and training curves per method, specialization per method, the co-evolution of alignment
+95 % stratified-bootstrap CI and mean +- std over seeds, the same for the final authors' measure, SPEC 6
+``eval/reward_normalized_authors``, training alignment, specialization, env steps and wall time; where the paper
+has a number for the method, SPEC 8 and :mod:`.paper`, that number and the env steps at which each seed first
+reaches it), the code commits the runs were made with, the evaluation and training curves per method (and
+those of the authors' measure), specialization per method, the co-evolution of alignment
 and reward per cooperative goal (gcg and independent), and the gcg matrices early / middle / end for every seed (``--matrix-seeds`` picks some). ``--where
 FIELD=VALUE`` keeps only the matching runs (e.g. one beta of a sweep over schedules and betas).
 """
@@ -31,11 +34,15 @@ import numpy as np  # noqa: E402
 from .runs import (FIELDS, FRACTIONS, UNFINISHED, Run, _get, _goal_names, _mean_last, _nan_stats,  # noqa: E402,F401
                    at_fraction, by_method, coevolution, coevolution_keys, final, load_runs,
                    parse_where, snapshot_at, snapshots)
+from .paper import AUTHORS_KEY, first_reach, paper_cell, paper_reference, steps  # noqa: E402
 from .plots import plot_matrices  # noqa: E402
 from .statistics import interval_estimates  # noqa: E402
 
 CURVES = (("eval/reward_normalized", "evaluation normalised reward"), ("train/alignment", "training alignment"),
           ("train/reward_normalized", "training normalised reward"), ("eval/episode_length", "evaluation episode length"))
+AUTHORS_CURVES = ((AUTHORS_KEY, "evaluation, authors' measure"),
+                  ("train/reward_normalized_authors", "training, authors' measure"))
+"""The second figure (``curves_authors.png``): the authors' measure (SPEC 6), at the evaluations that hold it."""
 
 
 OVER_TIME = FRACTIONS
@@ -61,9 +68,16 @@ def over_time_table(groups: dict[str, list[Run]]) -> list[str]:
 def method_table(groups: dict[str, list[Run]], reps: int = 2000) -> dict[str, dict]:
     """Per group (:func:`.runs.by_method`): the final evaluation normalised reward (IQM with its CI, mean, std
     over seeds; :func:`.statistics.interval_estimates`), training alignment over the last 20 iterations (mean,
-    std), final evaluation specialization, mean env steps reached and wall time, and how many seeds finished."""
+    std), final evaluation specialization, mean env steps reached and wall time, and how many seeds finished.
+    Beside it the final authors' measure (SPEC 6; ``authors_*``, over the runs that logged it, ``authors_runs``)
+    and, where the paper has a number for the method (:func:`.paper.paper_reference`, SPEC 8), that number
+    (``paper``) and per run ``(seed, env steps or None, highest value)`` of :func:`.paper.first_reach`."""
     stats = interval_estimates({m: np.array([final(r, "eval/reward_normalized") for r in rs])
                                 for m, rs in groups.items()}, reps=reps)
+    authors = {m: np.array([v for v in (final(r, AUTHORS_KEY) for r in rs) if v == v]) for m, rs in groups.items()}
+    logged = {m: v for m, v in authors.items() if v.size}
+    authors_stats = interval_estimates(logged, reps=reps) if logged else {}
+    nan = {k: float("nan") for k in ("iqm", "iqm_low", "iqm_high", "mean", "std")}
     methods: dict[str, list[Run]] = {}
     for rs in groups.values():
         methods.setdefault(rs[0].method, []).extend(rs)
@@ -71,7 +85,13 @@ def method_table(groups: dict[str, list[Run]], reps: int = 2000) -> dict[str, di
     for m, rs in groups.items():
         align = _nan_stats([_mean_last(r, "train/alignment") for r in rs])
         every = methods[rs[0].method]
+        references = {paper_reference(r.config) for r in rs}
+        paper = references.pop() if len(references) == 1 else None
         out[m] = {**stats[m], "alignment": align[0], "alignment_std": align[1],
+                  **{f"authors_{k}": v for k, v in authors_stats.get(m, nan).items() if k != "runs"},
+                  "authors_runs": int(authors[m].size), "paper": paper,
+                  "first_reach": None if paper is None else
+                  [(r.config.get("seed"), *first_reach(r, paper[0])) for r in rs],
                   "specialization": _nan_stats([final(r, "eval/specialization") for r in rs])[0],
                   "frames": float(np.mean([r.frames for r in rs])),
                   "wall_time_s": float(np.mean([r.wall_time for r in rs])),
@@ -79,6 +99,58 @@ def method_table(groups: dict[str, list[Run]], reps: int = 2000) -> dict[str, di
                   "seeds_of_method": len(every), "frames_reached": [r.frames for r in rs],
                   "total_frames": max((r.total_frames or 0) for r in rs)}
     return out
+
+
+def _authors_cells(row: dict) -> str:
+    """The final authors' measure: ``IQM [CI] | mean +- std`` (``n/a`` where no run logged it)."""
+    if not row["authors_runs"]:
+        return "n/a | n/a"
+    part = "" if row["authors_runs"] == row["runs"] else f" ({row['authors_runs']} of {row['runs']} runs)"
+    return (f"{row['authors_iqm']:.3f} [{row['authors_iqm_low']:.3f}, {row['authors_iqm_high']:.3f}]{part} | "
+            f"{row['authors_mean']:.3f} +- {row['authors_std']:.3f}")
+
+
+def first_reach_cell(row: dict) -> str:
+    """The median over seeds of the env steps at which the authors' measure first reaches the paper's mean (a
+    seed that never does counts as beyond its run), then per seed: ``median 18.0 M (seed 0: 18.0 M, seed 1: not
+    reached (max 0.905))``; ``n/a`` without a reference, ``not logged`` for a run without the measure."""
+    if row["first_reach"] is None:
+        return "n/a"
+    logged = [(seed, f, top) for seed, f, top in row["first_reach"] if top == top]
+    per_seed = ", ".join(f"seed {seed}: " + ("not logged" if top != top else steps(f) if f is not None
+                                             else f"not reached (max {top:.3f})")
+                         for seed, f, top in row["first_reach"])
+    if not logged:
+        return f"n/a ({per_seed})"
+    median = float(np.median([np.inf if f is None else f for _, f, _ in logged]))
+    return f"median {'not reached' if median == np.inf else steps(median)} ({per_seed})"
+
+
+def provenance_line(runs: list[Run]) -> str:
+    """The code the runs were made with (``provenance.json``: the commit of each start and resume): ``all 3 runs
+    at commit 7daae1b`` or the distinct commits with how many runs have a start at each; resumed at another
+    commit and modified work trees (``dirty``) are flagged."""
+    counts: dict[str, int] = {}
+    for r in runs:
+        for c in r.commits or ["unknown"]:
+            counts[c] = counts.get(c, 0) + 1
+    short = lambda c: c[:7] if c != "unknown" else "unknown (no git checkout or no provenance)"  # noqa: E731
+    plural = lambda n: f"{n} run" + ("" if n == 1 else "s")  # noqa: E731
+    if len(counts) == 1:
+        line = f"Code: all {plural(len(runs))} at commit {short(next(iter(counts)))}"
+    else:
+        line = "Code: " + ", ".join(f"commit {short(c)} ({plural(n)})" for c, n in counts.items())
+    mixed = [r for r in runs if len(r.commits) > 1]
+    if mixed:
+        line += "; resumed at another commit than started: " + ", ".join(
+            f"{r.name} ({' -> '.join(c[:7] for c in r.commits)})" for r in mixed)
+    dirty = sum(r.dirty is True for r in runs)
+    unknown = sum(r.dirty is None for r in runs)
+    if dirty:
+        line += f"; **from a modified work tree**: {dirty} of {len(runs)} runs (not reproducible from the commit alone)"
+    if unknown:
+        line += f"; work tree state unknown for {plural(unknown)}"
+    return line + "."
 
 
 def _status(row: dict) -> str:
@@ -90,6 +162,25 @@ def _status(row: dict) -> str:
             f"env steps")
 
 
+def table_lines(table: dict[str, dict]) -> list[str]:
+    """Markdown rows of :func:`method_table`; the paper's columns (SPEC 8) only when some method has a reference
+    (``n/a`` for the others)."""
+    paper = any(row["paper"] is not None for row in table.values())
+    lines = ["| method | seeds | finished | eval normalised reward: IQM [95 % CI] | mean +- std | authors' measure: "
+             "IQM [95 % CI] | mean +- std | " + ("paper (authors' measure) | " if paper else "") + "training "
+             "alignment (last 20 it.) | specialization | env steps | wall time (s) |"
+             + (" first reaches the paper's value |" if paper else ""), "|---|" + "---|" * (10 + 2 * paper)]
+    for m, row in table.items():
+        lines.append(
+            f"| {m} | {row['runs']} | {_status(row)} | {row['iqm']:.3f} [{row['iqm_low']:.3f}, "
+            f"{row['iqm_high']:.3f}] | {row['mean']:.3f} +- {row['std']:.3f} | {_authors_cells(row)} | "
+            + (f"{paper_cell(row['paper'])} | " if paper else "")
+            + f"{row['alignment']:.3f} +- {row['alignment_std']:.3f} | "
+            f"{row['specialization']:.3f} | {row['frames']:,.0f} | {row['wall_time_s']:,.0f} |"
+            + (f" {first_reach_cell(row)} |" if paper else ""))
+    return lines
+
+
 def _aligned(series: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     """Env steps that every run of ``series`` (each ``{frames: value or None}``) logged, and ``[runs, steps]``
     values there (NaN for None): runs of one method read from run directories (every row) and exports (every
@@ -99,19 +190,28 @@ def _aligned(series: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     return np.array(common), values
 
 
-def plot_method_curves(groups: dict[str, list[Run]], path: Path) -> Path:
-    fig, axes = plt.subplots(1, len(CURVES), figsize=(4.2 * len(CURVES), 3.3))
-    for ax, (key, label) in zip(axes, CURVES):
+def plot_method_curves(groups: dict[str, list[Run]], path: Path, curves=CURVES, sparse: bool = False,
+                       references: dict[str, float] | None = None) -> Path:
+    """One panel per ``(key, label)`` of ``curves``: mean +- std over seeds per method over env steps.
+    ``sparse``: a key some rows lack (the authors' measure, every 4th evaluation) is drawn at the rows that hold
+    it; ``references``: per method a value drawn as a dashed line (the paper's, SPEC 8) in the first panel."""
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.2 * len(curves), 3.3), squeeze=False)
+    axes = axes[0]
+    for ax, (key, label) in zip(axes, curves):
         for method, runs in groups.items():
-            series = [{r["frames"]: r[key] for r in run.rows if key in r} for run in runs]
+            series = [{r["frames"]: r[key] for r in run.rows if key in r and (r[key] is not None or not sparse)}
+                      for run in runs]
             frames, values = _aligned([s for s in series if any(v is not None for v in s.values())])
             if not frames.size:
                 continue
             with warnings.catch_warnings():  # a step where no seed has a value (alignment without a pair) stays NaN
                 warnings.simplefilter("ignore", RuntimeWarning)
                 mean, std = np.nanmean(values, 0), np.nanstd(values, 0)
-            ax.plot(frames, mean, label=method, linestyle=":" if method.endswith(UNFINISHED) else "-")
+            line, = ax.plot(frames, mean, label=method, linestyle=":" if method.endswith(UNFINISHED) else "-",
+                            marker="." if sparse and len(frames) < 30 else None)
             ax.fill_between(frames, mean - std, mean + std, alpha=0.2)
+            if ax is axes[0] and (references or {}).get(method) is not None:
+                ax.axhline(references[method], color=line.get_color(), linestyle="--", linewidth=0.8)
         ax.set_title(label, fontsize=10)
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
@@ -189,17 +289,20 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
         lines += [f"{len(exported)} of the runs are read from exports: their evaluations are complete; their "
                   f"training curves hold every {exported[0].stride}th iteration, while the tables' training numbers "
                   f"were computed from every iteration at export; values to 4 significant digits.", ""]
-    lines += ["| method | seeds | finished | eval normalised reward: IQM [95 % CI] | mean +- std | training alignment "
-              "(last 20 it.) | specialization | env steps | wall time (s) |", "|---|---|---|---|---|---|---|---|---|"]
-    for m, row in table.items():
-        lines.append(
-            f"| {m} | {row['runs']} | {_status(row)} | {row['iqm']:.3f} [{row['iqm_low']:.3f}, "
-            f"{row['iqm_high']:.3f}] | "
-            f"{row['mean']:.3f} +- {row['std']:.3f} | {row['alignment']:.3f} +- {row['alignment_std']:.3f} | "
-            f"{row['specialization']:.3f} | {row['frames']:,.0f} | {row['wall_time_s']:,.0f} |")
+    lines += table_lines(table)
+    paper = any(row["paper"] is not None for row in table.values())
     lines += ["", "Seeds finished per method: " + "; ".join(
         f"{m}: {sum(r.finished for r in runs if r.method == m)} of {sum(r.method == m for r in runs)}" for m in methods)
         + "."]
+    lines += ["", "The authors' measure (SPEC 6: a fixed budget of env steps per goal, pooled episodes over a "
+              "constant; `eval/reward_normalized_authors`) is evaluated at every `eval_authors_every`-th evaluation "
+              "(default 4) and at the end; its final value is the last one logged (n/a: never logged)."]
+    if paper:
+        lines += ["", "Paper: the final evaluation reward the paper reports for the method (SPEC 8: 6 landmarks, "
+                  "beta 2, mean +- std over 5 seeds, in the authors' measure); \"first reaches\": per seed the env "
+                  "steps of the first evaluation whose authors' measure is at least the paper's mean, and the median "
+                  "over seeds (a seed that never reaches it counts as beyond its run)."]
+    lines += ["", provenance_line(runs)]
     if unfinished:
         lines += ["", f"Unfinished runs (reported apart, as `<method>{UNFINISHED}`; their numbers are those at the env "
                   f"steps reached, not at the budget):", ""]
@@ -208,8 +311,15 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
     lines += ["", "Over time (mean over seeds; alignment averaged over the last 10 iterations before each point, "
               "evaluation the last one):", "", *over_time_table(groups)]
     curves = plot_method_curves(groups, figures / "curves.png")
+    lines += ["", f"![curves]({figures.name}/{curves.name})"]
+    if any(r.get(AUTHORS_KEY) is not None for run in runs for r in run.rows):
+        refs = {m: row["paper"][0] for m, row in table.items() if row["paper"] is not None}
+        authors = plot_method_curves(groups, figures / "curves_authors.png", AUTHORS_CURVES, sparse=True,
+                                     references=refs)
+        lines += ["", "The authors' measure over env steps" + (" (dashed: the paper's final value)" if refs else "")
+                  + ":", "", f"![curves, authors' measure]({figures.name}/{authors.name})"]
     spec = plot_specialization(groups, figures / "specialization.png")
-    lines += ["", f"![curves]({figures.name}/{curves.name})", "", f"![specialization]({figures.name}/{spec.name})", ""]
+    lines += ["", f"![specialization]({figures.name}/{spec.name})", ""]
     names = _goal_names(runs[0])
     for m, rs in groups.items():
         if _get(rs[0].config, FIELDS["coordinator"]) not in ("gcg", "independent"):
