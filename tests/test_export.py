@@ -6,6 +6,7 @@ import gzip
 import json
 import math
 import shutil
+import tarfile
 from pathlib import Path
 
 import pytest
@@ -229,3 +230,29 @@ def test_report_runs_on_the_committed_sample_of_an_export(tmp_path, capsys):
         assert (figures / fig).stat().st_size > 1000, fig
     with gzip.open(files[0], "rt") as f:  # the committed format is the one this package writes
         assert json.load(f)["version"] == export.VERSION
+
+
+def test_an_unfinished_run_archived_resumes_elsewhere_and_its_archive_goes_once_finished(sweep, tmp_path):
+    """--archive-unfinished packs the killed run's directory (no figures); unpacked on "another machine" it resumes
+    from its last checkpoint to the same rows as the original; a finished run's stale archive is removed."""
+    out = tmp_path / "exports"
+    (out / export.ARCHIVES).mkdir(parents=True)
+    stale = out / export.ARCHIVES / "0_gcg_s0.tar.gz"
+    stale.write_bytes(b"an archive of seed 0 from before it finished")
+    export.main([str(sweep), "--out", str(out), "--archive-unfinished"])
+    assert sorted(p.name for p in (out / export.ARCHIVES).iterdir()) == ["2_gcg_s2.tar.gz"]
+    elsewhere = tmp_path / "elsewhere"
+    with tarfile.open(out / export.ARCHIVES / "2_gcg_s2.tar.gz") as tar:
+        assert not [n for n in tar.getnames() if n.endswith(".png")]
+        tar.extractall(elsewhere, filter="data")
+    run_dir = elsewhere / "2_gcg_s2"
+    before = read_metrics(run_dir)
+    assert len(before) == KILLED_AT - 1
+    train(tiny(run_dir, "seed=2", "resume=true"))
+    after = read_metrics(run_dir)
+    assert after[-1]["frames"] == 800 and [r["iteration"] for r in after] == list(range(1, 26))
+    checkpointed = 10  # checkpoint_every=5: the resume restarts after iteration 10
+    same = lambda rows: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows[:checkpointed]]  # noqa: E731
+    assert same(after) == same(before)
+    export.main([str(elsewhere), "--out", str(out), "--archive-unfinished", "--force"])
+    assert not (out / export.ARCHIVES / "2_gcg_s2.tar.gz").exists()

@@ -28,6 +28,11 @@ every float of the rows, aggregates, curves, summary and snapshots is rounded to
 and provenance are kept as they are). The file is byte-for-byte the same when a run is exported again unchanged.
 Exporting a run writes its own file only (atomically) and never deletes another; it refuses to overwrite a file
 that holds another run (another ``identity``) unless ``--force``, and two runs of one name in one call.
+
+``--archive-unfinished`` also packs each unfinished run's directory (figures left out: checkpoint, metrics,
+config, provenance, snapshots) into ``<out>/in_progress/<name>.tar.gz``, so that a study cut off by the end of a
+session resumes on another machine: unpack it into the sweep folder and run the sweep again with
+``resume=true``. Once the run is finished, exporting it again removes its own archive, which it supersedes.
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ import io
 import json
 import math
 import os
+import tarfile
 from pathlib import Path
 
 import torch
@@ -53,6 +59,8 @@ DIGITS = 4
 POINTS = (0.0, 0.25, 0.5, 0.75, 1.0)
 """Where the snapshots are kept: fractions of the list of snapshots the run kept."""
 COUNTERS = ("iteration", "frames", "wall_time_s")
+ARCHIVES = "in_progress"
+"""The folder (under ``--out``) of the unfinished runs' archived directories."""
 
 
 class ExportRefused(RuntimeError):
@@ -193,10 +201,26 @@ def _write(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
+def archive_unfinished(run: Run, out: Path, name: str) -> Path | None:
+    """``out/in_progress/<name>.tar.gz``: an unfinished run's directory without its figures, to resume it
+    elsewhere (returned); for a finished run, its archive (if any) is removed and None returned."""
+    path = out / ARCHIVES / f"{name}.tar.gz"
+    if run.finished:
+        path.unlink(missing_ok=True)
+        return None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with tarfile.open(tmp, "w:gz") as tar:
+        tar.add(run.path, arcname=name, filter=lambda info: None if info.name.endswith(".png") else info)
+    os.replace(tmp, path)
+    return path
+
+
 def export_runs(sources: list[str | Path], out: str | Path, stride: int = STRIDE, prefix: str = "",
-                force: bool = False) -> list[tuple[Path, dict]]:
+                force: bool = False, archive: bool = False) -> list[tuple[Path, dict]]:
     """Export every run under ``sources`` into ``out``; returns each file with its record. Every check (no
-    run, two runs for one file, a file of another run) is made before anything is written."""
+    run, two runs for one file, a file of another run) is made before anything is written. ``archive``: also
+    :func:`archive_unfinished` each run."""
     out = Path(out)
     dirs = []
     for source in sources:
@@ -233,6 +257,8 @@ def export_runs(sources: list[str | Path], out: str | Path, stride: int = STRIDE
     for path, run, name in plans:
         record = export_record(run, stride, name)
         _write(path, dumps(record))
+        if archive:
+            archive_unfinished(run, out, name)
         done.append((path, record))
     return done
 
@@ -245,11 +271,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--stride", type=int, default=STRIDE, help="keep every STRIDE-th training row (default 10)")
     parser.add_argument("--prefix", default="", help="prepended to each file's name (runs of several sweeps)")
     parser.add_argument("--force", action="store_true", help="overwrite a file that holds another run")
+    parser.add_argument("--archive-unfinished", action="store_true",
+                        help="also pack each unfinished run's directory into OUT/in_progress/ (to resume elsewhere)")
     args = parser.parse_args(argv)
     if args.stride < 1:
         parser.error("--stride must be at least 1")
     try:
-        done = export_runs(args.sources, args.out, args.stride, args.prefix, args.force)
+        done = export_runs(args.sources, args.out, args.stride, args.prefix, args.force, args.archive_unfinished)
     except (FileNotFoundError, ExportRefused) as e:
         parser.exit(2, f"error: {e}\n")
     total = 0
@@ -267,5 +295,5 @@ if __name__ == "__main__":
     main()
 
 
-__all__ = ["ExportRefused", "FORMAT", "SUFFIX", "VERSION", "dumps", "export_record", "export_runs",
+__all__ = ["ARCHIVES", "ExportRefused", "archive_unfinished", "FORMAT", "SUFFIX", "VERSION", "dumps", "export_record", "export_runs",
            "kept_training_rows", "load_export", "read_record", "round_sig", "snapshot_points"]
