@@ -159,6 +159,10 @@ def test_paper_reference_for_six_landmarks_beta_2_only():
     assert ref("experiment=main_6landmarks", "coordinator=gcg", "beta=8") is None
     assert ref("experiment=main_6landmarks", "coordinator=gcg", "env.goal_set=cooperative") is None
     assert ref("experiment=main_6landmarks", "coordinator=both_goals") is None
+    assert ref("experiment=main_6landmarks", "coordinator=gcg", "algorithm=ippo_paper") is not None
+    for other in ("algorithm=mappo", "model=gru", "sampler=learning_progress", "eval_authors_steps=1000",
+                  "eval_deterministic=true", "coordinator.messages=21", "env.n_agents=3"):
+        assert ref("experiment=main_6landmarks", "coordinator=gcg", other) is None, other  # not comparable
     assert paper_cell((0.9144, 0.0044, 42_600_000)) == "0.9144 +- 0.0044 at 42.6 M"
     assert paper_cell((0.9166, None, 42_600_000)) == "0.9166 at 42.6 M" and paper_cell(None) == "n/a"
 
@@ -257,3 +261,11 @@ def test_report_with_the_paper_columns(tmp_path):
     assert "| median not reached (seed 0: not reached (max 0.800)) |" in text
     assert "Code: all 3 runs at commit ccccccc." in text
     assert (tmp_path / "report_figures" / "curves_authors.png").stat().st_size > 1000
+
+
+def test_first_reach_compares_at_the_papers_four_digits():
+    """0.91436 is 0.9144 to the paper's (and the export's) 4 significant digits: it reaches gcg's 0.9144, read
+    from a run directory as from an export; 0.91434 does not."""
+    from torchrl_decimsap.analysis.paper import first_reach
+
+    assert first_reach(_fake_run("a", {100: 0.91434, 200: 0.91436}, seed=0), 0.9144)[0] == 200

@@ -205,17 +205,17 @@ def test_a_run_logs_both_measures_and_its_training_is_unchanged():
 
 
 def test_the_authors_evaluation_runs_at_every_kth_evaluation_and_at_the_end(tmp_path):
-    """eval_authors_every=2 with eval_every=1 over 5 iterations: the authors' measure at iterations 2, 4 and 5
-    (the last), the coordinated evaluation at all five."""
+    """eval_authors_every=2 with eval_every=2 over 5 iterations: the coordinated evaluation at 2, 4 and 5 (the
+    last), the authors' measure at its every 2nd evaluation (4) and at the last (5)."""
     from torchrl_decimsap.hydra_config import compose_config
     from torchrl_decimsap.training import train
     from torchrl_decimsap.training.logging import read_metrics
 
     tiny = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "algorithm.minibatch_size=16",
-            "algorithm.epochs=1", "total_frames=160", "eval_every=1", "eval_episodes=1", "model.hidden=8",
+            "algorithm.epochs=1", "total_frames=160", "eval_every=2", "eval_episodes=1", "model.hidden=8",
             "logger=none", "progress=false", "collector.workers=0", "coordinator=independent",
             "eval_authors_steps=20", "eval_authors_every=2", f"run_dir={tmp_path}"]
     train(compose_config(tiny))
     rows = read_metrics(tmp_path)
-    assert [r["iteration"] for r in rows if "eval/reward_normalized" in r] == [1, 2, 3, 4, 5]
-    assert [r["iteration"] for r in rows if "eval/reward_normalized_authors" in r] == [2, 4, 5]
+    assert [r["iteration"] for r in rows if "eval/reward_normalized" in r] == [2, 4, 5]
+    assert [r["iteration"] for r in rows if "eval/reward_normalized_authors" in r] == [4, 5]

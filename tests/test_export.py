@@ -254,5 +254,19 @@ def test_an_unfinished_run_archived_resumes_elsewhere_and_its_archive_goes_once_
     checkpointed = 10  # checkpoint_every=5: the resume restarts after iteration 10
     same = lambda rows: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows[:checkpointed]]  # noqa: E731
     assert same(after) == same(before)
+    # the authors' evaluation keeps its schedule across the resume: every 4th of the evaluations (every 4
+    # iterations) and the last
+    assert [r["iteration"] for r in after if r.get("eval/reward_normalized_authors") is not None] == [16, 25]
     export.main([str(elsewhere), "--out", str(out), "--archive-unfinished", "--force"])
     assert not (out / export.ARCHIVES / "2_gcg_s2.tar.gz").exists()
+
+
+def test_the_report_names_a_file_that_is_not_an_export(tmp_path, capsys):
+    bad = tmp_path / f"broken{export.SUFFIX}"
+    bad.write_bytes(b"not gzip")
+    with pytest.raises(SystemExit) as exit_:
+        report.main([str(bad), "--out", str(tmp_path / "r.md")])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "not a readable export" in err and export.FORMAT in err
+    assert not (tmp_path / "r.md").exists()

@@ -167,10 +167,16 @@ def dumps(record: dict) -> bytes:
 
 
 def read_record(path: str | Path) -> dict:
-    with gzip.open(path, "rt") as f:
-        record = json.load(f)
-    if record.get("format") != FORMAT:
-        raise ValueError(f"{path} is not an export of this package (format {record.get('format')!r})")
+    """The record of an export file; a ``ValueError`` naming the file when it is not one."""
+    try:
+        with gzip.open(path, "rt") as f:
+            record = json.load(f)
+    except (OSError, EOFError, ValueError) as e:
+        raise ValueError(f"{path}: not a readable export (a gzip-compressed JSON *{SUFFIX} file of format "
+                         f"{FORMAT!r}): {e}") from e
+    if not isinstance(record, dict) or record.get("format") != FORMAT:
+        got = record.get("format") if isinstance(record, dict) else type(record).__name__
+        raise ValueError(f"{path} is not an export of this package (format {got!r}; expected {FORMAT!r})")
     if record.get("version", 0) > VERSION:
         raise ValueError(f"{path}: export version {record['version']} is newer than this package reads ({VERSION})")
     return record
@@ -245,7 +251,7 @@ def export_runs(sources: list[str | Path], out: str | Path, stride: int = STRIDE
         if path.exists() and not force:
             try:
                 old = read_record(path).get("identity")
-            except (OSError, ValueError, EOFError) as e:
+            except ValueError as e:
                 raise ExportRefused(f"{path} exists and is not a readable export ({e}); --force overwrites it") from e
             new = _identity(run)
             if old is not None and new is not None and old != new:

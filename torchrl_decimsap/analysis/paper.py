@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+from .export import round_sig
 from .runs import FIELDS, Run, _get
 
 AUTHORS_KEY = "eval/reward_normalized_authors"
@@ -26,11 +27,25 @@ PAPER_FINAL: dict[tuple[str, str, float, str], tuple[float, float | None, int]] 
 }
 
 
+COMPARABLE = {("algorithm", "name"): "ippo", ("model", "name"): "mlp", ("sampler", "name"): "uniform",
+              ("env", "n_agents"): 2, ("eval_authors_steps",): 5000, ("eval_deterministic",): False}
+"""What a run must share with the paper's runs for its numbers to stand beside theirs: IPPO with MLP networks,
+uniform goal sampling, two agents, the authors' 5,000-step evaluation budget with stochastic actions (and, for
+gcg, the paper's 30 messages). A key absent from an old run's config counts as its default."""
+
+
 def paper_reference(config: dict) -> tuple[float, float | None, int] | None:
-    """The paper's ``(mean, std, env steps)`` for a run's config (:data:`PAPER_FINAL`), None when it has none.
-    The aligned baseline matches only at its default, 50 % target (neither ``p`` nor another target given)."""
+    """The paper's ``(mean, std, env steps)`` for a run's config (:data:`PAPER_FINAL`), None when it has none or
+    when the run is not comparable (:data:`COMPARABLE`). The aligned baseline matches only at its default, 50 %
+    target (neither ``p`` nor another target given)."""
+    for path, value in COMPARABLE.items():
+        got = _get(config, path)
+        if got is not None and got != value:
+            return None
     coordinator = config.get("coordinator") or {}
     strategy = _get(config, FIELDS["coordinator"])
+    if strategy == "gcg" and coordinator.get("messages", 30) != 30:
+        return None
     if strategy == "aligned" and (coordinator.get("p") is not None
                                   or coordinator.get("target_alignment") not in (None, 0.5)):
         return None
@@ -42,10 +57,11 @@ def paper_reference(config: dict) -> tuple[float, float | None, int] | None:
 
 
 def first_reach(run: Run, value: float, key: str = AUTHORS_KEY) -> tuple[int | None, float]:
-    """The env steps of the first row where ``key`` is at least ``value`` (None if never) and the highest value
-    of ``key`` the run logged (NaN if none)."""
+    """The env steps of the first row where ``key``, to 4 significant digits (the paper's and the export's
+    precision, so that a run directory and its export agree), is at least ``value`` (None if never), and the
+    highest value of ``key`` the run logged (NaN if none)."""
     logged = [(r["frames"], r[key]) for r in run.rows if r.get(key) is not None and not math.isnan(r[key])]
-    reached = next((f for f, v in logged if v >= value), None)
+    reached = next((f for f, v in logged if round_sig(v) >= value), None)
     return reached, max((v for _, v in logged), default=float("nan"))
 
 

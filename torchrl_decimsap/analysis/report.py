@@ -367,7 +367,7 @@ def main(argv: list[str] | None = None) -> None:
     default = (first if first.is_dir() else first.parent) / "report.md"
     try:
         out = write_report(args.roots, args.out or default, args.reps, args.where, args.matrix_seeds)
-    except FileNotFoundError as e:
+    except (FileNotFoundError, ValueError) as e:  # no run found; a file that is not an export
         parser.exit(2, f"error: {e}\n")
     print(f"report: {out}")
 

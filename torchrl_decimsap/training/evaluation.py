@@ -45,6 +45,8 @@ class GoalEvaluator:
 
     def __init__(self, layout, n_agents: int, goal_space: GoalSpace, episodes: int = 10, max_steps: int | None = None,
                  observe_other_goals: bool = False, seed: int = 0, device="cpu", recurrent_hidden: int = 0):
+        if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+            raise ValueError(f"episodes={episodes!r} per goal is not allowed; allowed: an integer >= 1")
         self.goal_space, self.episodes, self.n_agents = goal_space, episodes, n_agents
         G = goal_space.n_goals
         goals = torch.arange(G).repeat_interleave(episodes).unsqueeze(-1).expand(G * episodes, n_agents)
