@@ -277,3 +277,48 @@ def test_the_run_builds_its_learner_with_the_model_sequence_length():
     tiny = ["env.num_envs=4", "algorithm.frames_per_batch=64", "algorithm.minibatch_size=32", "model.hidden=8"]
     assert build(compose_config(tiny + ["model=gru", "model.sequence_length=8"])).learner.sequence_length == 8
     assert build(compose_config(tiny + ["model=gru"])).learner.sequence_length == 32
+
+
+def test_minibatches_and_kl_are_bitwise_the_indexed_tensordict_and_torchs_kl():
+    """PPO's minibatch gather (``index_select`` per entry) is ``flat[index]`` exactly, and its KL, from the old
+    distribution normalised once per batch and the new one the loss built, is ``kl_divergence`` of the two
+    ``Categorical`` to the bit, gradients included (an old action of probability 0 too)."""
+    from torchrl_decimsap.learners.models import LOGITS
+    from torchrl_decimsap.learners.ppo import ADVANTAGE
+
+    env = goal_env(LandmarksEnv("landmarks3", num_envs=4, max_steps=20, seed=0), "independent", seed=0)
+    actor, critic = make_actor(19, 2, hidden=16), make_critic("ippo", 19, 2, 3, hidden=16)
+    learner = PPOLearner(AlgorithmConfig(epochs=1, minibatch_size=8, frames_per_batch=64, kl_coeff=0.2), actor,
+                         critic)
+    torch.manual_seed(0)
+    g = torch.Generator().manual_seed(1)
+    with torch.no_grad():
+        flat = env.rollout(16, actor, break_when_any_done=False).reshape(-1)
+    flat = flat.select(*learner._minibatch_keys, strict=False)
+    flat.set(VALID, torch.rand(64, 2, generator=g) > 0.3)
+    flat.set(ADVANTAGE, torch.randn(64, 2, 1, generator=g))
+    flat.set(learner.loss.tensor_keys.value_target, torch.randn(64, 2, 1, generator=g))
+    old = flat[LOGITS] + torch.randn(64, 2, 9, generator=g)
+    old[::3, :, 4] = -float("inf")  # actions the old policy never takes
+    flat.set(LOGITS, old)
+    index = torch.randperm(64, generator=g)[:16]
+    for data in (flat, flat.reshape(16, 4)):  # transitions, and chunks of steps (recurrent)
+        rows = index[:4] % 16 if data.ndim == 2 else index
+        got, expected = PPOLearner._minibatch(data, rows), data[rows]
+        assert got.batch_size == expected.batch_size and got["agents"].batch_size == expected["agents"].batch_size
+        assert set(got.keys(True, True)) == set(expected.keys(True, True))
+        assert all(torch.equal(got[k], expected[k]) for k in expected.keys(True, True))
+    mb = PPOLearner._minibatch(learner._with_old_distribution(flat), index)
+    learner.loss(mb)
+    new = learner.loss.last_dist
+    reference = torch.distributions.kl_divergence(torch.distributions.Categorical(logits=old[index]), new)
+    valid = mb[VALID].reshape(reference.shape)
+    reference = (reference * valid).sum() / valid.sum().clamp(min=1)
+    kl = learner._kl(mb)
+    assert torch.isfinite(kl) and torch.equal(kl, reference)
+    params = list(learner.loss.actor_network_params.values(True, True))
+    assert all(torch.equal(a, b) for a, b in zip(torch.autograd.grad(kl, params, retain_graph=True),
+                                                 torch.autograd.grad(reference, params, retain_graph=True)))
+    learner.kl_coeff.zero_()  # no penalty: the KL is only measured, the same number without a graph
+    measured = learner._kl(mb)
+    assert not measured.requires_grad and torch.equal(measured, reference)

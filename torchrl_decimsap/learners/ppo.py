@@ -30,7 +30,7 @@ from __future__ import annotations
 from contextlib import contextmanager, nullcontext
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase, is_tensor_collection
 from torch import nn
 from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import ValueEstimators
@@ -45,6 +45,10 @@ VALID = keys.AGENT_MASK
 """The loss mask ``[..., N]``: the env's ``("agents", "mask")``, True on the agent's live steps."""
 ADVANTAGE = "advantage"
 LOG_PROB = (keys.AGENTS, "action_log_prob")
+OLD_LOGITS = (keys.AGENTS, "old_logits")
+"""The old policy's normalised logits (``Categorical(logits=...).logits``), computed once per batch for the KL."""
+OLD_PROBS = (keys.AGENTS, "old_probs")
+"""Their probabilities (``Categorical(logits=...).probs``)."""
 
 
 def standardize(advantage: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -168,13 +172,15 @@ class PPOLearner(nn.Module):
         cfg = self.cfg
         if self.decoupled:
             self._centre_on_proximal(flat)
+        flat = self._with_old_distribution(flat)
         n = flat.batch_size[0]
+        params = list(self.loss.parameters())  # once, not at every minibatch (a walk over all the modules)
         sums: dict[str, float] = {}
         count, kls = 0, []
         for _ in range(cfg.epochs):
             order = torch.randperm(n, generator=generator)
             for start in range(0, n - size + 1, size):
-                mb = flat[order[start : start + size]]
+                mb = self._minibatch(flat, order[start : start + size])
                 out = self.loss(mb)
                 loss = out["loss_objective"] + out["loss_critic"]
                 if "loss_entropy" in out.keys():
@@ -186,7 +192,7 @@ class PPOLearner(nn.Module):
                 self.optimizer.zero_grad()
                 loss.backward()
                 if cfg.max_grad_norm:
-                    nn.utils.clip_grad_norm_(self.loss.parameters(), cfg.max_grad_norm)
+                    nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
                 self.optimizer.step()
                 for k in ("loss_objective", "loss_critic", "clip_fraction"):
                     sums[k] = sums.get(k, 0.0) + float(out[k].detach())
@@ -213,12 +219,38 @@ class PPOLearner(nn.Module):
         flat.set(LOG_PROB, proximal)
         flat.set(LOGITS, inputs.get(LOGITS))
 
+    @staticmethod
+    def _minibatch(flat: TensorDictBase, index: torch.Tensor) -> TensorDictBase:
+        """``flat[index]`` (``index``: 1-d, along the first dim; nested batch sizes kept), gathered entry by entry
+        with ``index_select``: the same tensors, at about a third of the cost of indexing the TensorDict."""
+        source = {k: PPOLearner._minibatch(v, index) if is_tensor_collection(v) else v.index_select(0, index)
+                  for k, v in flat.items()}
+        return TensorDict(source, batch_size=[len(index), *flat.batch_size[1:]], device=flat.device)
+
+    @staticmethod
+    def _with_old_distribution(flat: TensorDictBase) -> TensorDictBase:
+        """``flat`` with the old policy's normalised logits and probabilities in place of its raw logits: what
+        ``Categorical(logits=mb[LOGITS])`` would compute at every minibatch, computed once for the batch (the
+        normalisation and the softmax are per row, so each row's numbers are the same)."""
+        old = torch.distributions.Categorical(logits=flat.get(LOGITS))
+        return flat.exclude(LOGITS).set(OLD_LOGITS, old.logits).set(OLD_PROBS, old.probs)
+
     def _kl(self, mb: TensorDictBase) -> torch.Tensor:
-        """Exact KL(old || new) of the agents' action distributions, over the valid steps."""
-        old = torch.distributions.Categorical(logits=mb.get(LOGITS))
-        kl = torch.distributions.kl_divergence(old, self.loss.last_dist)
-        valid = mb.get(VALID).reshape(kl.shape)
-        return (kl * valid).sum() / valid.sum().clamp(min=1)
+        """Exact KL(old || new) of the agents' action distributions, over the valid steps.
+
+        ``torch.distributions.kl_divergence`` of two ``Categorical`` (``_kl_categorical_categorical``), op for op,
+        from the old distribution's numbers stored in ``mb`` (:meth:`_with_old_distribution`) and the new one the
+        loss built (``last_dist``). Without a KL penalty the KL is only measured: no graph is built for it.
+        """
+        new = self.loss.last_dist
+        with torch.no_grad():
+            old_probs = mb.get(OLD_PROBS)
+            t = old_probs * (mb.get(OLD_LOGITS) - new.logits)
+            t[(new.probs == 0).expand_as(t)] = float("inf")
+            t[(old_probs == 0).expand_as(t)] = 0
+            kl = t.sum(-1)
+            valid = mb.get(VALID).reshape(kl.shape)
+            return (kl * valid).sum() / valid.sum().clamp(min=1)
 
 
 @contextmanager
