@@ -174,7 +174,6 @@ class PPOLearner(nn.Module):
             self._centre_on_proximal(flat)
         flat = self._with_old_distribution(flat)
         n = flat.batch_size[0]
-        params = list(self.loss.parameters())  # once, not at every minibatch (a walk over all the modules)
         sums: dict[str, float] = {}
         count, kls = 0, []
         for _ in range(cfg.epochs):
@@ -192,7 +191,7 @@ class PPOLearner(nn.Module):
                 self.optimizer.zero_grad()
                 loss.backward()
                 if cfg.max_grad_norm:
-                    nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+                    nn.utils.clip_grad_norm_(self.loss.parameters(), cfg.max_grad_norm)
                 self.optimizer.step()
                 for k in ("loss_objective", "loss_critic", "clip_fraction"):
                     sums[k] = sums.get(k, 0.0) + float(out[k].detach())
@@ -243,7 +242,7 @@ class PPOLearner(nn.Module):
         loss built (``last_dist``). Without a KL penalty the KL is only measured: no graph is built for it.
         """
         new = self.loss.last_dist
-        with torch.no_grad():
+        with torch.set_grad_enabled(torch.is_grad_enabled() and bool(self.kl_coeff > 0)):
             old_probs = mb.get(OLD_PROBS)
             t = old_probs * (mb.get(OLD_LOGITS) - new.logits)
             t[(new.probs == 0).expand_as(t)] = float("inf")
