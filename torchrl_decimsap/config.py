@@ -130,6 +130,14 @@ class TrainConfig:
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     beta: float = setting(2.0, gt=0.0)
     seed: int = setting(0, ge=0, le=SEED_LIMIT)
+    population: int | None = setting(None, ge=1, optional="env.n_agents: the arena's agents are the learners")
+    """Members of the population (paper Algorithm 1; :mod:`torchrl_decimsap.population`): every member has its
+    own policy, critic, goal sampler and (gcg) matrix, and for every episode of every world ``env.n_agents`` distinct
+    members are drawn uniformly to play the arena's slots. At least ``env.n_agents``; ``model=mlp`` only."""
+    eval_groups: int = setting(8, ge=1)
+    """With a population: the groups (ordered pairs with two agents) the coordinated evaluation plays, each for
+    ``eval_episodes`` episodes per goal: all ordered groups of distinct members when there are at most this many,
+    else a fixed sample of this many (drawn from the evaluation's seed). Ignored without a population."""
     total_frames: int = setting(15_000_000, ge=1)
     """About 11 minutes with the default settings on 2 cores (655 s measured 2026-12-13) (the authors' 3-landmark budget was 18 M)."""
     eval_every: int = setting(25, ge=1)
@@ -175,6 +183,13 @@ class TrainConfig:
         if workers and self.env.num_envs % workers:
             raise ConfigError(f"env.num_envs={self.env.num_envs} must be a multiple of collector.workers={workers} "
                               f"(the worlds are split evenly over the workers)")
+        if self.population is not None:
+            if self.population < self.env.n_agents:
+                raise ConfigError(f"population={self.population} cannot fill env.n_agents={self.env.n_agents} slots "
+                                  f"with distinct members; allowed: population >= env.n_agents, or null")
+            if self.model.name != "mlp":
+                raise ConfigError(f"population={self.population} with model={self.model.name} is not supported yet; "
+                                  f"allowed with a population: model=mlp")
         _check_pieces(self)
 
 
@@ -193,11 +208,24 @@ def _check_pieces(cfg: TrainConfig) -> None:
                           f"cfg.coordinator = {expected.__name__}())")
     try:
         goal_space = GoalSpace(len(get_layout(cfg.env.layout).landmarks), beta=cfg.beta, goal_set=cfg.env.goal_set)
-        cfg.coordinator.build(goal_space, cfg.env.n_agents, learner=cfg.algorithm)
-        make_sampler(cfg.sampler.name, cfg.env.n_agents, goal_space.n_goals, **cfg.sampler.kwargs())
+        build_strategy(cfg, goal_space)
+        make_sampler(cfg.sampler.name, cfg.population or cfg.env.n_agents, goal_space.n_goals, **cfg.sampler.kwargs())
     except ValueError as error:
         raise ConfigError(f"{error} (coordinator={cfg.coordinator.strategy}, env.layout={cfg.env.layout}, "
                           f"env.goal_set={cfg.env.goal_set}, env.n_agents={cfg.env.n_agents})") from None
+
+
+def build_strategy(cfg: TrainConfig, goal_space):
+    """The run's coordination strategy (with a population: one built for its members)."""
+    if cfg.population is None:
+        return cfg.coordinator.build(goal_space, cfg.env.n_agents, learner=cfg.algorithm)
+    try:
+        return cfg.coordinator.build(goal_space, cfg.env.n_agents, learner=cfg.algorithm, n_members=cfg.population)
+    except TypeError as error:
+        if "n_members" not in str(error):
+            raise
+        raise ConfigError(f"coordinator={cfg.coordinator.strategy} does not support populations (its config's build "
+                          f"takes no n_members); run it with population=null") from None
 
 
 def validate(cfg: TrainConfig) -> TrainConfig:

@@ -28,6 +28,7 @@ GOAL = (AGENTS, "goal")
 GOAL_INDEX = (AGENTS, "goal_index")
 MESSAGE = (AGENTS, "message")
 IS_LEADER = (AGENTS, "is_leader")
+MEMBER = (AGENTS, "member")  # [B, N] long: the population member playing each slot (populations only)
 
 # optional inputs of reset: place agents at given poses (tests, figures)
 SPAWN_POSITION = (AGENTS, "spawn_position")

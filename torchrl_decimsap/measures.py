@@ -8,6 +8,9 @@ finishes).
 
 - **alignment**: among finished episodes in which at least one agent holds a cooperative goal, the share in
   which all agents hold the same goal (independent uniform sampling: 1/9 with 3 landmarks, 1/27 with 6);
+- **alignment per pair of members** (populations, ``train/pair/<a>-<b>/alignment``, a < b): among finished
+  episodes in which members a and b both played and one of them held a cooperative goal, the share in which
+  they held the same goal (with two agents: the alignment of the episodes that pair played);
 - **per-goal alignment** (cooperative goal g): among finished episodes in which some agent holds g, the share
   in which every agent holds g;
 - **per-goal reward**: the mean episode reward of the agents that held goal g;
@@ -32,11 +35,12 @@ from tensordict import TensorDict, TensorDictBase
 from . import keys
 from .goals import GoalSpace
 
-EPISODE_KEYS = ("goal_index", "message", "is_leader", "episode_reward")
+EPISODE_KEYS = ("goal_index", "message", "is_leader", "episode_reward", "member")
 
 
 def finished_episodes(batch: TensorDictBase) -> TensorDict:
-    """``[E, N]``: goal_index, message, is_leader, episode_reward of the episodes that finished in ``batch``."""
+    """``[E, N]``: goal_index, message, is_leader, episode_reward (and, with a population, member) of the episodes
+    that finished in ``batch``."""
     done = batch.get(("next", keys.DONE)).reshape(-1)
     agents = batch.get(("next", keys.AGENTS))
     n_agents = agents.batch_size[-1]
@@ -58,6 +62,25 @@ def alignment(goal_index: torch.Tensor, goal_space: GoalSpace) -> float:
         return math.nan
     same = (goal_index == goal_index[:, :1]).all(-1)
     return float(same[coop].float().mean())
+
+
+def pair_alignment(goal_index: torch.Tensor, members: torch.Tensor, goal_space: GoalSpace,
+                   n_members: int) -> dict[str, float]:
+    """Per unordered pair of members ``"a-b"`` (a < b; every pair, NaN when it has no such episode): among the
+    episodes ``[E, N]`` in which both played and one held a cooperative goal, the share with the same goal."""
+    coop = goal_space.is_cooperative[goal_index]
+    hits, counts = torch.zeros(n_members * n_members), torch.zeros(n_members * n_members)
+    n = goal_index.shape[-1]
+    for i in range(n):  # slot pairs (a handful), vectorised over the episodes
+        for j in range(i + 1, n):
+            a, b = members[:, i], members[:, j]
+            cell = torch.minimum(a, b) * n_members + torch.maximum(a, b)
+            counted = coop[:, i] | coop[:, j]
+            same = (goal_index[:, i] == goal_index[:, j]) & counted
+            hits.index_add_(0, cell, same.float())
+            counts.index_add_(0, cell, counted.float())
+    share = (hits / counts).tolist()  # 0/0: NaN
+    return {f"{a}-{b}": share[a * n_members + b] for a in range(n_members) for b in range(a + 1, n_members)}
 
 
 def per_goal_alignment(goal_index: torch.Tensor, goal_space: GoalSpace) -> dict[str, float]:
@@ -112,9 +135,11 @@ def authors_normalized_reward(group_reward: torch.Tensor, episodes: torch.Tensor
     return float(group_reward.sum()) / total / constant if total > 0 else math.nan
 
 
-def training_measures(batch: TensorDictBase, goal_space: GoalSpace, prefix: str = "train/") -> dict[str, float]:
+def training_measures(batch: TensorDictBase, goal_space: GoalSpace, prefix: str = "train/",
+                      n_members: int | None = None) -> dict[str, float]:
     """All SPEC 7 measures of a batch, named as in ``metrics.jsonl`` (``train/alignment``,
-    ``train/goal/<bits>/alignment``, ``train/goal/<bits>/reward``, ...)."""
+    ``train/goal/<bits>/alignment``, ``train/goal/<bits>/reward``, ...); ``n_members``: with a population, its
+    size (adds ``train/pair/<a>-<b>/alignment``)."""
     eps = finished_episodes(batch)
     out: dict[str, float] = {f"{prefix}episodes": float(eps.batch_size[0])}
     nan = math.nan
@@ -130,4 +155,7 @@ def training_measures(batch: TensorDictBase, goal_space: GoalSpace, prefix: str 
         out[f"{prefix}goal/{name}/alignment"] = value
     for name, value in per_goal_reward(goal, reward, goal_space).items():
         out[f"{prefix}goal/{name}/reward"] = value
+    if n_members is not None:
+        for name, value in pair_alignment(goal, eps.get("member"), goal_space, n_members).items():
+            out[f"{prefix}pair/{name}/alignment"] = value
     return out

@@ -2,7 +2,8 @@
 
 Every agent owns its sampler and feeds it only with its own episode outcomes. The classes here hold the
 samplers of all N agents at once (one row per agent) so that drawing and updating are batched; row n never
-sees agent n' != n's data.
+sees agent n' != n's data. With a population (:mod:`torchrl_decimsap.population`) there is one row per member,
+and the slots of each episode draw from, and feed, the rows of the members playing them.
 
 - :class:`UniformSampler`: every goal of the set with probability 1/G (the paper's default).
 - :class:`LearningProgressSampler`: per agent and goal, competence = mean of the agent's last ``window`` final
@@ -44,8 +45,13 @@ class GoalSampler(nn.Module, ABC):
             return torch.zeros(0, dtype=torch.long)
         return torch.multinomial(self.probs()[agents], 1, generator=generator).squeeze(-1)
 
-    def update(self, goal_index: torch.Tensor, reward: torch.Tensor) -> None:
-        """Learn from finished episodes: ``goal_index`` and final ``reward`` of each agent, ``[E, N]``."""
+    def sample_members(self, members: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+        """``[R, N]``: one draw per slot from the sampler of the member playing it (``members [R, N]``)."""
+        return self.sample_for(members.reshape(-1), generator).view(members.shape)
+
+    def update(self, goal_index: torch.Tensor, reward: torch.Tensor, members: torch.Tensor | None = None) -> None:
+        """Learn from finished episodes: ``goal_index`` and final ``reward`` of each agent, ``[E, N]``; with a
+        population, ``members [E, N]`` says whose row each slot's outcome feeds (``None``: slot n feeds row n)."""
 
 
 class UniformSampler(GoalSampler):
@@ -90,12 +96,26 @@ class LearningProgressSampler(GoalSampler):
         lp_share = torch.where(total > 0, lp / total.clamp(min=1e-12), uniform)
         return self.eps * uniform + (1 - self.eps) * lp_share
 
-    def update(self, goal_index: torch.Tensor, reward: torch.Tensor) -> None:
+    def update(self, goal_index: torch.Tensor, reward: torch.Tensor, members: torch.Tensor | None = None) -> None:
+        if members is not None:  # one column per member: its outcomes in episode order, whichever slot it played
+            self._update_members(goal_index, reward, members)
+            return
         h = 2 * self.window
         for n in range(self.n_agents):
             for g in goal_index[:, n].unique().tolist():
                 mine = goal_index[:, n] == g
                 new = reward[mine, n].to(self.history.dtype)[-h:]
+                self.history[n, g] = torch.cat([self.history[n, g, new.numel():], new])
+                self.counts[n, g] += int(mine.sum())
+
+    def _update_members(self, goal_index: torch.Tensor, reward: torch.Tensor, members: torch.Tensor) -> None:
+        h = 2 * self.window
+        goal, outcome, member = goal_index.reshape(-1), reward.reshape(-1), members.reshape(-1)
+        for n in member.unique().tolist():
+            played = member == n
+            for g in goal[played].unique().tolist():
+                mine = played & (goal == g)
+                new = outcome[mine].to(self.history.dtype)[-h:]
                 self.history[n, g] = torch.cat([self.history[n, g, new.numel():], new])
                 self.counts[n, g] += int(mine.sum())
 

@@ -15,6 +15,12 @@ groups, ``epochs`` times, one update per group, which is what the authors' per-P
 training app sets ``groups`` and ``epochs`` to the learner's minibatches per epoch and epochs); ``"batch"`` is
 one update per batch, as the paper's Algorithm 1 is written.
 
+With a population (``n_members`` > the ``n_agents`` slots, :mod:`torchrl_decimsap.population`) every member
+holds its own matrix; the leader is one of the slots, drawn uniformly, the message comes from the matrix of the
+member in that slot, each follower decodes it with its own member's matrix, and each member's matrix learns
+only from the episodes it played. The game's measures then run over every ordered pair of members, and the
+lexicon's sharedness says how far one convention has spread through the population (:meth:`lexicon`).
+
 With M smaller than the number of goals some goals cannot get a message of their own and the game can
 deadlock below full alignment (SPEC 8: M = 21 with 21 goals already does).
 """
@@ -48,6 +54,7 @@ class GoalCoordinationGame(CoordinationStrategy):
             episodes, the authors' code) or ``"batch"`` (one update per batch, the paper's written rule).
         groups, epochs: the split schedule's groups per epoch and epochs (default 4 x 4, as the default PPO's
             4 minibatches x 4 epochs).
+        n_members: with a population, its size (one matrix per member); ``None``: one matrix per agent.
     """
 
     def __init__(
@@ -61,8 +68,9 @@ class GoalCoordinationGame(CoordinationStrategy):
         schedule: str = "split",
         groups: int = 4,
         epochs: int = 4,
+        n_members: int | None = None,
     ):
-        super().__init__(goal_space, n_agents)
+        super().__init__(goal_space, n_agents, n_members)
         if int(messages) != messages or messages < 1:
             raise ValueError(f"gcg: messages (M) must be an integer >= 1, got {messages}")
         if not temperature > 0:
@@ -84,16 +92,20 @@ class GoalCoordinationGame(CoordinationStrategy):
         self.messages, self.temperature, self.alpha = int(messages), float(temperature), float(alpha)
         self.keep_unvisited, self.schedule = keep_unvisited, schedule
         self.groups, self.epochs = int(groups), int(epochs)
-        self.register_buffer("matrices", torch.zeros(n_agents, goal_space.n_goals, self.messages))
+        self.register_buffer("matrices", torch.zeros(self.n_members, goal_space.n_goals, self.messages))
 
     def assign(self, count: int, sampler: GoalSampler, generator: torch.Generator,
                members: torch.Tensor | None = None) -> Assignment:
         N, G = self.n_agents, self.goal_space.n_goals
-        leader = torch.randint(N, (count,), generator=generator)
-        leader_goal = sampler.sample_for(leader, generator)
-        rows = self.matrices[leader, leader_goal]  # [R, M]
+        leader = torch.randint(N, (count,), generator=generator)  # the leader's slot
+        who = leader if members is None else members.gather(1, leader.unsqueeze(-1)).squeeze(-1)  # its learner
+        leader_goal = sampler.sample_for(who, generator)
+        rows = self.matrices[who, leader_goal]  # [R, M]
         message = torch.multinomial(torch.softmax(rows / self.temperature, -1), 1, generator=generator).squeeze(-1)
-        cols = self.matrices[:, :, message].permute(2, 0, 1)  # [R, N, G]: every agent decodes with its own matrix
+        if members is None:  # [R, N, G]: every agent decodes with its own matrix
+            cols = self.matrices[:, :, message].permute(2, 0, 1)
+        else:  # every slot with the matrix of its member
+            cols = self.matrices[members, :, message.unsqueeze(-1).expand_as(members)]
         decoded = torch.multinomial(
             torch.softmax(cols / self.temperature, -1).reshape(-1, G), 1, generator=generator
         ).reshape(count, N)
@@ -123,8 +135,9 @@ class GoalCoordinationGame(CoordinationStrategy):
         goal = episodes.get("goal_index")[played]
         message = message[played]
         reward = episodes.get("episode_reward")[played].reshape(goal.shape).to(self.matrices.dtype)
-        N, G, M = self.matrices.shape
-        cell = (torch.arange(N) * (G * M)).unsqueeze(0) + goal * M + message  # [E, N] flat cells
+        N, G, M = self.matrices.shape  # N: the matrices' owners (agents, or a population's members)
+        owner = episodes.get("member")[played] if self.population else torch.arange(goal.shape[-1]).unsqueeze(0)
+        cell = owner * (G * M) + goal * M + message  # [E, slots] flat cells
         sums = torch.zeros(N * G * M).index_add_(0, cell.reshape(-1), reward.reshape(-1)).view(N, G, M)
         counts = torch.zeros(N * G * M).index_add_(0, cell.reshape(-1), torch.ones(cell.numel())).view(N, G, M)
         mean = sums / counts.clamp(min=1)
@@ -132,19 +145,30 @@ class GoalCoordinationGame(CoordinationStrategy):
         self.matrices.copy_(torch.where(counts > 0, updated, self.matrices) if self.keep_unvisited else updated)
 
     # ---------------------------------------------------------------------------------------- measures
-    def agreement(self) -> torch.Tensor:
-        """``[G]``: per goal, the share of (leader, follower) role assignments for which goal -> leader's best
-        message -> follower's best goal returns the goal (two agents: 1, 0.5 or 0)."""
+    def decoded(self) -> torch.Tensor:
+        """``[L, F, G]`` bool: goal g -> leader L's best message -> follower F's best goal returns g (every ordered
+        pair of matrix owners, the diagonal included)."""
         best_message = self.matrices.argmax(-1)  # [N, G]
         best_goal = self.matrices.argmax(-2)  # [N, M]
         goals = torch.arange(self.goal_space.n_goals)
-        hits, pairs = torch.zeros(self.goal_space.n_goals), 0
-        for lead in range(self.n_agents):
-            for follow in range(self.n_agents):
-                if lead != follow:
-                    hits += (best_goal[follow, best_message[lead]] == goals).float()
-                    pairs += 1
-        return hits / pairs
+        return best_goal[:, best_message].permute(1, 0, 2) == goals  # [F, L, G] -> [L, F, G]
+
+    def agreement(self) -> torch.Tensor:
+        """``[G]``: per goal, the share of (leader, follower) role assignments (ordered pairs of distinct agents,
+        or of a population's members) for which goal -> leader's best message -> follower's best goal returns the
+        goal (two agents: 1, 0.5 or 0)."""
+        n = self.n_members
+        off_diagonal = ~torch.eye(n, dtype=torch.bool)
+        return self.decoded()[off_diagonal].float().mean(0)
+
+    def lexicon(self) -> dict[str, float]:
+        """How shared the members' lexicon is: ``shared_message``, the share of goals for which every member's
+        best message is the same; ``shared_lexicon``, the share for which, in addition, every member decodes that
+        message back to the goal (one convention understood by everyone)."""
+        best_message = self.matrices.argmax(-1)  # [N, G]
+        same = (best_message == best_message[:1]).all(0)  # [G]
+        understood = self.decoded().diagonal(dim1=0, dim2=1).all(-1)  # [G]: every member decodes its own message
+        return {"shared_message": float(same.float().mean()), "shared_lexicon": float((same & understood).float().mean())}
 
     def message_entropy(self) -> torch.Tensor:
         """``[N, G]``: entropy (nats) of each agent's message distribution softmax(C_n[g, :] / T) per goal."""
@@ -152,10 +176,13 @@ class GoalCoordinationGame(CoordinationStrategy):
         return -(logp.exp() * logp).sum(-1)
 
     def measures(self) -> dict[str, float]:
-        return {
+        out = {
             "gcg/agreement": float(self.agreement().mean()),
             "gcg/message_entropy": float(self.message_entropy().mean()),
         }
+        if self.population:
+            out.update({f"gcg/{k}": v for k, v in self.lexicon().items()})
+        return out
 
     # ---------------------------------------------------------------------------------- run records
     def snapshot(self) -> torch.Tensor:
@@ -181,10 +208,10 @@ class GcgConfig(StrategyConfig):
     groups: int | None = setting(None, ge=1, optional="the learner's minibatches per epoch")
     epochs: int | None = setting(None, ge=1, optional="the learner's epochs")
 
-    def build(self, goal_space, n_agents, learner=None) -> GoalCoordinationGame:
+    def build(self, goal_space, n_agents, learner=None, n_members=None) -> GoalCoordinationGame:
         groups, epochs = self.groups, self.epochs
         if learner is not None:  # the split follows the learner's minibatches unless set
             groups = groups or max(learner.frames_per_batch // learner.minibatch_size, 1)
             epochs = epochs or learner.epochs
         return GoalCoordinationGame(goal_space, n_agents, self.messages, self.temperature, self.alpha,
-                                    self.keep_unvisited, self.schedule, groups or 4, epochs or 4)
+                                    self.keep_unvisited, self.schedule, groups or 4, epochs or 4, n_members=n_members)

@@ -9,6 +9,11 @@ learn from those episodes:
 
     python -m torchrl_decimsap.coordination.standin            # the tables in docs/COORDINATION.md
     python -m torchrl_decimsap.coordination.standin --schedules --betas 2 --messages 30   # schedules compared
+    python -m torchrl_decimsap.coordination.standin --populations 2 4 8 16   # time to a shared lexicon vs P
+
+With a population (:func:`play_population`) every episode's agents are drawn from ``P`` members
+(:class:`~torchrl_decimsap.population.MemberDraw`), each with its own matrix, and the record also says how far
+the lexicon is shared (:meth:`~.game.GoalCoordinationGame.lexicon`).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from tensordict import TensorDict
 
 from ..goals import GoalSpace
 from ..measures import alignment
+from ..population import MemberDraw
 from ..samplers import UniformSampler
 from . import make_strategy
 
@@ -48,6 +54,26 @@ def play(goal_space: GoalSpace, n_agents: int = 2, updates: int = 20, episodes: 
     return out
 
 
+def play_population(goal_space: GoalSpace, population: int, n_agents: int = 2, updates: int = 20,
+                    episodes: int = 500, seed: int = 0, **game_kwargs) -> list[dict[str, float]]:
+    """The game in a population of ``population`` members; per update: the alignment of its episodes, the game's
+    agreement over every ordered pair of members and the lexicon's sharedness (``shared_message``,
+    ``shared_lexicon``)."""
+    gen = torch.Generator().manual_seed(seed)
+    game = make_strategy("gcg", goal_space, n_agents, n_members=population, **game_kwargs)
+    sampler, draw = UniformSampler(population, goal_space.n_goals), MemberDraw(population, n_agents)
+    out = []
+    for _ in range(updates):
+        members = draw(episodes, gen)
+        a = game.assign(episodes, sampler, gen, members)
+        reward = standin_reward(a.goal_index, goal_space)
+        game.update(TensorDict({"goal_index": a.goal_index, "message": a.message, "is_leader": a.is_leader,
+                                "episode_reward": reward, "member": members}, batch_size=a.goal_index.shape), gen)
+        out.append({"alignment": alignment(a.goal_index, goal_space), "agreement": float(game.agreement().mean()),
+                    **game.lexicon()})
+    return out
+
+
 SCHEDULE_STUDY = {  # the game's update schedules, and controls that change one thing each
     "batch: 1 update": {"schedule": "batch"},
     "split 4 groups x 4 epochs (default)": {"schedule": "split", "groups": 4, "epochs": 4},
@@ -71,10 +97,24 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--messages", type=int, nargs="+", default=[21, 30, 40])
     parser.add_argument("--keep-unvisited", action="store_true")
     parser.add_argument("--schedules", action="store_true", help="compare the update schedules (SCHEDULE_STUDY)")
+    parser.add_argument("--populations", type=int, nargs="+", default=None,
+                        help="population sizes: updates until the lexicon is shared, cooperative goals only")
     args = parser.parse_args(argv)
     import warnings
 
     warnings.simplefilter("ignore")
+    if args.populations:
+        coop = GoalSpace(args.landmarks, goal_set="cooperative")
+        for p in args.populations:
+            runs = [play_population(coop, p, updates=args.updates, episodes=args.episodes, seed=s,
+                                    messages=args.messages[0]) for s in range(args.seeds)]
+            print(json.dumps({"population": p, "messages": args.messages[0], "episodes_per_update": args.episodes,
+                              "updates_to_shared_lexicon": [next((i + 1 for i, r in enumerate(run)
+                                                                  if r["shared_lexicon"] == 1.0), None) for run in runs],
+                              "final_alignment": [round(run[-1]["alignment"], 3) for run in runs],
+                              "final_shared_lexicon": [round(run[-1]["shared_lexicon"], 3) for run in runs]}),
+                  flush=True)
+        return
     if args.schedules:
         for beta in args.betas:
             space = GoalSpace(args.landmarks, beta=beta)

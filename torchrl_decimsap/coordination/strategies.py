@@ -9,6 +9,9 @@ episodes at once and may learn from finished episodes (:meth:`CoordinationStrate
 - ``aligned``: with probability ``p`` the episode is centralized, otherwise independent. The measured alignment
   is not ``p`` (:func:`alignment_for_p`); ``target_alignment`` picks the ``p`` that gives it (:func:`p_for_alignment`).
 - ``both_goals``: independent draws, and every agent also observes the other agents' goals.
+
+With a population (``n_members`` > the ``n_agents`` slots, :mod:`torchrl_decimsap.population`) ``assign`` gets
+the members playing each world's slots and draws every slot's goal from its member's sampler.
 """
 
 from __future__ import annotations
@@ -44,15 +47,20 @@ class CoordinationStrategy(nn.Module, ABC):
     observe_other_goals: bool = False
     """Whether every agent's observation also carries the other agents' goals (both-goals)."""
 
-    def __init__(self, goal_space: GoalSpace, n_agents: int):
+    def __init__(self, goal_space: GoalSpace, n_agents: int, n_members: int | None = None):
         super().__init__()
         self.goal_space, self.n_agents = goal_space, n_agents
+        self.n_members = n_agents if n_members is None else int(n_members)
+        """Learners whose state the strategy holds (a population's members; by default the agents)."""
+        self.population = n_members is not None
+        """Built for a population: ``assign`` gets ``members`` and ``update``'s episodes carry ``member``."""
 
     @abstractmethod
     def assign(self, count: int, sampler: GoalSampler, generator: torch.Generator,
                members: torch.Tensor | None = None) -> Assignment:
         """Goals for ``count`` new episodes. ``members`` (``[count, N]``, for populations: which member plays each
-        slot of each world) is None while the arena's slots are the members; the built-in strategies take None."""
+        slot of each world; ``sampler`` then has one row per member) is None while the arena's slots are the
+        members."""
 
     # Hooks the training loop calls (it never asks which strategy it runs). The acting state (what ``assign``
     # reads) lives in the module's buffers, so ``state_dict()`` carries it to a checkpoint or a collection worker.
@@ -72,24 +80,34 @@ class CoordinationStrategy(nn.Module, ABC):
         """Figures drawn into ``run_dir`` at the end of a run, from the snapshots kept; returns their paths."""
         return []
 
-    def centralized(self, count: int, sampler: GoalSampler, generator: torch.Generator) -> torch.Tensor:
-        """``[count, N]``: one goal per episode from a uniformly chosen agent's sampler, given to everyone."""
+    def centralized(self, count: int, sampler: GoalSampler, generator: torch.Generator,
+                    members: torch.Tensor | None = None) -> torch.Tensor:
+        """``[count, N]``: one goal per episode from a uniformly chosen agent's sampler (with a population: the
+        sampler of the member in a uniformly chosen slot), given to everyone."""
         chooser = torch.randint(self.n_agents, (count,), generator=generator)
+        if members is not None:
+            chooser = members.gather(1, chooser.unsqueeze(-1)).squeeze(-1)
         return sampler.sample_for(chooser, generator).unsqueeze(-1).expand(count, self.n_agents).clone()
+
+    @staticmethod
+    def independent(count: int, sampler: GoalSampler, generator: torch.Generator,
+                    members: torch.Tensor | None = None) -> torch.Tensor:
+        """``[count, N]``: every agent's (member's) own draw."""
+        return sampler.sample(count, generator) if members is None else sampler.sample_members(members, generator)
 
 
 class Independent(CoordinationStrategy):
     """0 % aligned: autotelic agents sampling their goals independently."""
 
     def assign(self, count, sampler, generator, members=None):
-        return no_messages(sampler.sample(count, generator))
+        return no_messages(self.independent(count, sampler, generator, members))
 
 
 class Centralized(CoordinationStrategy):
     """100 % aligned: a goal drawn for the episode and given to every agent."""
 
     def assign(self, count, sampler, generator, members=None):
-        return no_messages(self.centralized(count, sampler, generator))
+        return no_messages(self.centralized(count, sampler, generator, members))
 
 
 class BothGoals(Independent):
@@ -108,8 +126,9 @@ class Aligned(CoordinationStrategy):
 
     DEFAULT_TARGET = 0.5
 
-    def __init__(self, goal_space, n_agents, p: float | None = None, target_alignment: float | None = None):
-        super().__init__(goal_space, n_agents)
+    def __init__(self, goal_space, n_agents, p: float | None = None, target_alignment: float | None = None,
+                 n_members: int | None = None):
+        super().__init__(goal_space, n_agents, n_members)
         if p is not None and target_alignment is not None:
             raise ValueError(f"aligned takes p (a probability) or target_alignment, not both; got p={p} and "
                              f"target_alignment={target_alignment}")
@@ -122,8 +141,8 @@ class Aligned(CoordinationStrategy):
         self.p = float(p)
 
     def assign(self, count, sampler, generator, members=None):
-        independent = sampler.sample(count, generator)
-        central = self.centralized(count, sampler, generator)
+        independent = self.independent(count, sampler, generator, members)
+        central = self.centralized(count, sampler, generator, members)
         together = torch.rand(count, generator=generator) < self.p
         return no_messages(torch.where(together.unsqueeze(-1), central, independent))
 
@@ -166,9 +185,11 @@ class StrategyConfig:
 
     strategy: str = "independent"
 
-    def build(self, goal_space: GoalSpace, n_agents: int, learner=None) -> CoordinationStrategy:
+    def build(self, goal_space: GoalSpace, n_agents: int, learner=None, **population) -> CoordinationStrategy:
         """The strategy; ``learner`` (the algorithm config) is given by the training app, for strategies whose
-        schedule follows it. Every strategy config defines it (this base only types the config node)."""
+        schedule follows it; ``population``: ``n_members=P`` with a population (a strategy that supports one
+        passes it on to :class:`CoordinationStrategy`; one without the keyword is refused with a population).
+        Every strategy config defines it (this base only types the config node)."""
         raise NotImplementedError(f"{type(self).__name__} must define build(goal_space, n_agents, learner=None)")
 
 
@@ -176,24 +197,24 @@ class StrategyConfig:
 class IndependentConfig(StrategyConfig):
     strategy: str = "independent"
 
-    def build(self, goal_space, n_agents, learner=None):
-        return Independent(goal_space, n_agents)
+    def build(self, goal_space, n_agents, learner=None, n_members=None):
+        return Independent(goal_space, n_agents, n_members)
 
 
 @dataclass
 class CentralizedConfig(StrategyConfig):
     strategy: str = "centralized"
 
-    def build(self, goal_space, n_agents, learner=None):
-        return Centralized(goal_space, n_agents)
+    def build(self, goal_space, n_agents, learner=None, n_members=None):
+        return Centralized(goal_space, n_agents, n_members)
 
 
 @dataclass
 class BothGoalsConfig(StrategyConfig):
     strategy: str = "both_goals"
 
-    def build(self, goal_space, n_agents, learner=None):
-        return BothGoals(goal_space, n_agents)
+    def build(self, goal_space, n_agents, learner=None, n_members=None):
+        return BothGoals(goal_space, n_agents, n_members)
 
 
 @dataclass
@@ -209,5 +230,5 @@ class AlignedConfig(StrategyConfig):
             raise ConfigError(f"{prefix}p={self.p} and {prefix}target_alignment={self.target_alignment} are both "
                               f"set; aligned takes one of them (or neither: target_alignment 0.5)")
 
-    def build(self, goal_space, n_agents, learner=None):
-        return Aligned(goal_space, n_agents, p=self.p, target_alignment=self.target_alignment)
+    def build(self, goal_space, n_agents, learner=None, n_members=None):
+        return Aligned(goal_space, n_agents, p=self.p, target_alignment=self.target_alignment, n_members=n_members)

@@ -9,6 +9,10 @@ Critic inputs per algorithm (``("agents", "critic_input")`` is built by :func:`a
 - ``ippo``: the agent's own observation (its goal included);
 - ``mappo`` (CTDE): all agents' observations (goals included) and the other agents' actions (one-hot);
 - ``mappo_local``: the agent's own observation and action (one-hot) and the other agents' goals.
+
+With a population (``population=P``) every member has its own actor and critic: the networks are
+:class:`~.population_mlp.PopulationMLP` (P stacked MLPs) that also read ``("agents", "member")`` and route every
+slot to its member's weights; the critics' inputs are the same (a CTDE critic sees the arena's agents).
 """
 
 from __future__ import annotations
@@ -45,7 +49,11 @@ class AgentMLP(MultiAgentMLP):
         x = torch.cat(inputs, -1) if len(inputs) > 1 else inputs[0]
         self._pre_forward_check(x)
         lead = x.shape[:-2]
-        h = x.movedim(-2, 0).reshape(self.n_agents, -1, x.shape[-1])  # [N, batch, features]
+        h = self.stacked(x.movedim(-2, 0).reshape(self.n_agents, -1, x.shape[-1]))  # [N, batch, features]
+        return h.reshape(self.n_agents, *lead, h.shape[-1]).movedim(0, -2)
+
+    def stacked(self, h: torch.Tensor) -> torch.Tensor:
+        """The layers on ``[N, batch, features]``: network n on block n, one ``bmm`` per linear layer."""
         for name, layer in self._empty_net.named_children():
             if isinstance(layer, nn.Linear):
                 h = torch.bmm(h, self.params.get((name, "weight")).mT)
@@ -54,7 +62,7 @@ class AgentMLP(MultiAgentMLP):
                     h = h + bias.unsqueeze(1)
             else:  # activations: no parameters
                 h = layer(h)
-        return h.reshape(self.n_agents, *lead, h.shape[-1]).movedim(0, -2)
+        return h
 
 
 def _mlp(n_in: int, n_out: int, n_agents: int, hidden: int, layers: int, activation: str, device) -> MultiAgentMLP:
@@ -64,16 +72,35 @@ def _mlp(n_in: int, n_out: int, n_agents: int, hidden: int, layers: int, activat
     )
 
 
+def _net(in_key, out_key, n_in: int, n_out: int, n_agents: int, hidden: int, layers: int, activation: str, device,
+         population: int | None) -> TensorDictModule:
+    """The per-agent MLP from ``in_key`` to ``out_key``; with a ``population``, one per member, routed by
+    ``("agents", "member")``."""
+    if population is None:
+        return TensorDictModule(_mlp(n_in, n_out, n_agents, hidden, layers, activation, device), in_keys=[in_key],
+                                out_keys=[out_key])
+    from .population_mlp import PopulationMLP
+
+    net = PopulationMLP(population, n_agent_inputs=n_in, n_agent_outputs=n_out, depth=layers, num_cells=hidden,
+                        activation_class=ACTIVATIONS[activation], device=device)
+    return TensorDictModule(net, in_keys=[in_key, keys.MEMBER], out_keys=[out_key])
+
+
+def _no_recurrent_population(model: str, population: int | None) -> None:
+    if model == "gru" and population is not None:
+        raise ValueError("a population with model=gru is not supported yet; allowed with a population: model=mlp")
+
+
 def make_actor(obs_dim: int, n_agents: int, hidden: int = 64, layers: int = 2, activation: str = "tanh",
-               device="cpu", model: str = "mlp") -> ProbabilisticActor:
-    """A categorical policy over the 9 actions from ``("agents", "observation")`` (``model``: mlp or gru)."""
+               device="cpu", model: str = "mlp", population: int | None = None) -> ProbabilisticActor:
+    """A categorical policy over the 9 actions from ``("agents", "observation")`` (``model``: mlp or gru;
+    ``population``: one policy per member, mlp only)."""
+    _no_recurrent_population(model, population)
     if model == "gru":
         net = RecurrentNet("actor", keys.OBSERVATION, LOGITS, n_agents, obs_dim, N_ACTIONS, hidden, device)
     else:
-        net = TensorDictModule(
-            _mlp(obs_dim, N_ACTIONS, n_agents, hidden, layers, activation, device),
-            in_keys=[keys.OBSERVATION], out_keys=[LOGITS],
-        )
+        net = _net(keys.OBSERVATION, LOGITS, obs_dim, N_ACTIONS, n_agents, hidden, layers, activation, device,
+                   population)
     return ProbabilisticActor(
         net, in_keys={"logits": LOGITS}, out_keys=[keys.ACTION], distribution_class=torch.distributions.Categorical,
         return_log_prob=True, log_prob_key=(keys.AGENTS, "action_log_prob"),
@@ -91,14 +118,16 @@ def critic_input_size(algorithm: str, obs_dim: int, n_agents: int, goal_dim: int
 
 
 def make_critic(algorithm: str, obs_dim: int, n_agents: int, goal_dim: int, hidden: int = 64, layers: int = 2,
-                activation: str = "tanh", device="cpu", model: str = "mlp") -> TensorDictModule:
-    """A per-agent value network writing ``("agents", "state_value")`` (``model``: mlp or gru)."""
+                activation: str = "tanh", device="cpu", model: str = "mlp",
+                population: int | None = None) -> TensorDictModule:
+    """A per-agent value network writing ``("agents", "state_value")`` (``model``: mlp or gru; ``population``:
+    one critic per member, mlp only)."""
+    _no_recurrent_population(model, population)
     n_in = critic_input_size(algorithm, obs_dim, n_agents, goal_dim)
     in_key = keys.OBSERVATION if algorithm == "ippo" else CRITIC_INPUT
     if model == "gru":
         return RecurrentNet("critic", in_key, STATE_VALUE, n_agents, n_in, 1, hidden, device)
-    return TensorDictModule(_mlp(n_in, 1, n_agents, hidden, layers, activation, device), in_keys=[in_key],
-                            out_keys=[STATE_VALUE])
+    return _net(in_key, STATE_VALUE, n_in, 1, n_agents, hidden, layers, activation, device, population)
 
 
 def critic_features(algorithm: str, obs: torch.Tensor, action: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:

@@ -22,7 +22,11 @@
   ``minibatch_size // sequence_length`` whole chunks (at least one), and the networks are unrolled over each chunk
   from the hidden states stored at its first step (zeroed at episode starts inside it); GAE's values come from
   the critic unrolled over the whole batch (:func:`~.recurrent.recurrent_values`). MLP networks learn from
-  minibatches of single transitions.
+  minibatches of single transitions;
+- with a population (networks :class:`~.population_mlp.PopulationMLP`, one per member): advantages standardised
+  per member (over the steps it played, whichever slot), Adam and gradient clipping per member
+  (:mod:`.member_adam`), and at each minibatch only the members that played a live step of it are stepped, so a
+  member that played nothing keeps its weights and its optimiser state.
 """
 
 from __future__ import annotations
@@ -38,7 +42,9 @@ from torchrl.objectives.multiagent import IPPOLoss, MAPPOLoss
 
 from .. import keys
 from ..config import AlgorithmConfig, ModelConfig
+from .member_adam import MemberAdam, clip_grad_norm_per_member
 from .models import LOGITS, STATE_VALUE
+from .population_mlp import PopulationMLP
 from .recurrent import RecurrentNet, recurrent_values
 
 VALID = keys.AGENT_MASK
@@ -67,6 +73,20 @@ def standardize(advantage: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     mean = (advantage * valid).sum(dims, keepdim=True) / count
     var = ((advantage - mean).pow(2) * valid).sum(dims, keepdim=True) / count
     return (advantage - mean) / var.sqrt().clamp(min=1e-4) * valid
+
+
+def standardize_per_member(advantage: torch.Tensor, valid: torch.Tensor, member: torch.Tensor,
+                           n_members: int) -> torch.Tensor:
+    """:func:`standardize` per population member instead of per slot: ``member [..., N]`` owns each slot's
+    steps; every member's valid steps get zero mean and unit variance, invalid steps get 0."""
+    shape = advantage.shape
+    a = advantage.reshape(-1)
+    v = valid.reshape(-1).to(a.dtype)
+    m = member.reshape(-1)
+    count = torch.zeros(n_members, dtype=a.dtype).index_add_(0, m, v).clamp(min=1)
+    mean = torch.zeros(n_members, dtype=a.dtype).index_add_(0, m, a * v) / count
+    var = torch.zeros(n_members, dtype=a.dtype).index_add_(0, m, (a - mean[m]).pow(2) * v) / count
+    return ((a - mean[m]) / var[m].sqrt().clamp(min=1e-4) * v).reshape(shape)
 
 
 class _KLPenalty:
@@ -123,7 +143,15 @@ class PPOLearner(nn.Module):
         )
         self.loss.make_value_estimator(ValueEstimators.MAGAE, gamma=cfg.gamma, lmbda=cfg.gae_lambda)
         self.loss.loss_mask_key = VALID
-        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
+        members = {m.n_members for m in (*actor.modules(), *critic.modules()) if isinstance(m, PopulationMLP)}
+        self.n_members = members.pop() if members else None
+        """A population's size (its networks are :class:`~.population_mlp.PopulationMLP`), else None."""
+        if self.n_members is not None:  # routing sizes its block from the data, which torch.vmap cannot trace:
+            self.loss.value_estimator.deactivate_vmap = True  # GAE calls the critic on root and next one by one
+        if self.n_members is None:
+            self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
+        else:
+            self.optimizer = MemberAdam(self.loss.parameters(), self.n_members, lr=cfg.lr)
         # What a minibatch needs: the networks' inputs, the loss's entries, and the old logits for the KL.
         # Gathering only these (not the whole batch, "next" included) is most of the cost of slicing a minibatch.
         used = [*actor.in_keys, *critic.in_keys, keys.ACTION, LOG_PROB, ADVANTAGE,
@@ -144,7 +172,10 @@ class PPOLearner(nn.Module):
             else:
                 self.loss.value_estimator(batch, params=self.loss.critic_network_params.detach(),
                                           target_params=self.loss.target_critic_network_params)
-        if cfg.normalize_advantage:  # over the agents' live steps only
+        if cfg.normalize_advantage and self.n_members is not None:  # per member, over its live steps
+            batch.set(ADVANTAGE, standardize_per_member(batch.get(ADVANTAGE), batch.get(VALID), batch.get(keys.MEMBER),
+                                                        self.n_members))
+        elif cfg.normalize_advantage:  # over the agents' live steps only
             batch.set(ADVANTAGE, standardize(batch.get(ADVANTAGE), batch.get(VALID)))
         if self.recurrent:  # minibatches of whole chunks [chunks, L], the networks unrolled over each
             flat = self._chunks(batch.select(*self._minibatch_keys))
@@ -190,9 +221,12 @@ class PPOLearner(nn.Module):
                     loss = loss + self.kl_coeff * kl
                 self.optimizer.zero_grad()
                 loss.backward()
-                if cfg.max_grad_norm:
-                    nn.utils.clip_grad_norm_(self.loss.parameters(), cfg.max_grad_norm)
-                self.optimizer.step()
+                if self.n_members is not None:
+                    self._member_step(mb)
+                else:
+                    if cfg.max_grad_norm:
+                        nn.utils.clip_grad_norm_(self.loss.parameters(), cfg.max_grad_norm)
+                    self.optimizer.step()
                 for k in ("loss_objective", "loss_critic", "clip_fraction"):
                     sums[k] = sums.get(k, 0.0) + float(out[k].detach())
                 count += 1
@@ -205,6 +239,13 @@ class PPOLearner(nn.Module):
         out = {f"ppo/{k}": v / max(count, 1) for k, v in sums.items()}
         out.update({"ppo/kl": mean_kl, "ppo/kl_coeff": float(self.kl_coeff), "ppo/minibatches": count})
         return out
+
+    def _member_step(self, mb: TensorDictBase) -> None:
+        """Clip each member's gradient and step the members that played a live step of minibatch ``mb``."""
+        if self.cfg.max_grad_norm:
+            clip_grad_norm_per_member(self.loss.parameters(), self.cfg.max_grad_norm, self.n_members)
+        live = mb.get(keys.MEMBER)[mb.get(VALID)]
+        self.optimizer.step(torch.bincount(live.reshape(-1), minlength=self.n_members) > 0)
 
     @torch.no_grad()
     def _centre_on_proximal(self, flat: TensorDictBase) -> None:

@@ -36,7 +36,10 @@ class AuthorsEvaluator(GoalEvaluator):
     :meth:`run` returns the authors' measure. The other arguments are :class:`~.evaluation.GoalEvaluator`'s.
 
     Building it draws nothing from torch's generator (unlike the coordinated evaluator, whose draw at build time
-    is part of every run's trajectory), so adding it to a run leaves the training unchanged."""
+    is part of every run's trajectory), so adding it to a run leaves the training unchanged. With a population
+    (``groups``) the ``episodes`` worlds of each goal take the groups in turn (the same budget as without one)."""
+
+    GROUP_WORLDS = False
 
     def __init__(self, layout, n_agents: int, goal_space: GoalSpace, episodes: int = 10, steps: int = 5000,
                  **kwargs):
@@ -70,16 +73,19 @@ class AuthorsEvaluator(GoalEvaluator):
         return out
 
 
-def authors_evaluator(cfg: TrainConfig, goal_space: GoalSpace, observe_other_goals: bool) -> AuthorsEvaluator | None:
+def authors_evaluator(cfg: TrainConfig, goal_space: GoalSpace, observe_other_goals: bool,
+                      groups: torch.Tensor | None = None) -> AuthorsEvaluator | None:
     """The run's authors' evaluator (``None`` with ``eval_authors=false``), on the run's layout and goals, seeded
-    by its own stream (``authors_evaluation``), apart from the coordinated evaluation's."""
+    by its own stream (``authors_evaluation``), apart from the coordinated evaluation's; ``groups``: with a
+    population, the coordinated evaluation's groups."""
     if not cfg.eval_authors:
         return None
     e, m = cfg.env, cfg.model
     seed = stream_seed(cfg.seed, "authors_evaluation")
     return AuthorsEvaluator(e.layout, e.n_agents, goal_space, cfg.eval_episodes, cfg.eval_authors_steps,
                             max_steps=e.max_steps, observe_other_goals=observe_other_goals, seed=seed,
-                            device=cfg.device, recurrent_hidden=m.hidden if m.name == "gru" else 0)
+                            device=cfg.device, recurrent_hidden=m.hidden if m.name == "gru" else 0,
+                            groups=groups, n_members=cfg.population)
 
 
 __all__ = ["AuthorsEvaluator", "authors_evaluator"]

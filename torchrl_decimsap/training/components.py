@@ -16,10 +16,11 @@ from tensordict.nn import TensorDictSequential
 from torchrl.envs import InitTracker
 
 from .. import keys
-from ..config import TrainConfig, validate
+from ..config import TrainConfig, build_strategy, validate
 from ..envs import LandmarksEnv
 from ..goals import GoalSpace
 from ..learners import PPOLearner, critic_input_module, make_actor, make_critic, recurrent_primers
+from ..population import MemberDraw, ordered_groups
 from ..samplers import make_sampler
 from ..seeding import stream_seed
 from ..transforms import GoalCoordinator, goal_env
@@ -67,10 +68,12 @@ def build_collection(cfg: TrainConfig, num_envs: int, worker: int | None = None,
     goal_space = strategy.goal_space if strategy is not None else GoalSpace(base.n_landmarks, beta=cfg.beta,
                                                                              goal_set=e.goal_set)
     if strategy is None:
-        strategy = cfg.coordinator.build(goal_space, e.n_agents, learner=cfg.algorithm)
+        strategy = build_strategy(cfg, goal_space)
     if sampler is None:
-        sampler = make_sampler(cfg.sampler.name, e.n_agents, goal_space.n_goals, **cfg.sampler.kwargs())
-    coordinator = GoalCoordinator(strategy, sampler, num_envs, seed=seed("coordinator"))
+        sampler = make_sampler(cfg.sampler.name, cfg.population or e.n_agents, goal_space.n_goals,
+                               **cfg.sampler.kwargs())
+    draw = MemberDraw(cfg.population, e.n_agents) if cfg.population is not None else None
+    coordinator = GoalCoordinator(strategy, sampler, num_envs, seed=seed("coordinator"), draw=draw)
     env = goal_env(base, coordinator)
     env.transform[1]._rng.manual_seed(seed("goals"))
     m, recurrent = cfg.model, cfg.model.name == "gru"
@@ -78,9 +81,9 @@ def build_collection(cfg: TrainConfig, num_envs: int, worker: int | None = None,
         env.append_transform(InitTracker())
         env.append_transform(recurrent_primers(num_envs, e.n_agents, m.hidden))
     obs_dim = env.observation_spec[keys.OBSERVATION].shape[-1]
-    actor = make_actor(obs_dim, e.n_agents, m.hidden, m.layers, m.activation, cfg.device, m.name)
+    actor = make_actor(obs_dim, e.n_agents, m.hidden, m.layers, m.activation, cfg.device, m.name, cfg.population)
     critic = make_critic(cfg.algorithm.name, obs_dim, e.n_agents, base.n_landmarks, m.hidden, m.layers,
-                         m.activation, cfg.device, m.name)
+                         m.activation, cfg.device, m.name, cfg.population)
     policy = actor
     if recurrent:  # the critic runs during collection too, so that its hidden state is carried
         features = critic_input_module(cfg.algorithm.name)
@@ -100,9 +103,14 @@ def build(cfg: TrainConfig, num_envs: int | None = None) -> Components:
     col = build_collection(cfg, num_envs or e.num_envs)
     stale = cfg.collector.workers > 0 and cfg.collector.overlap  # batches one update old
     learner = PPOLearner(cfg.algorithm, col.actor, col.critic, stale=stale, sequence_length=m.sequence_length)
+    groups = None
+    if cfg.population is not None:  # a fixed sample of groups, from the evaluation's stream (not torch's generator)
+        groups = ordered_groups(cfg.population, e.n_agents, cfg.eval_groups,
+                                torch.Generator().manual_seed(seed("evaluation")))
     evaluator = CoordinatedEvaluator(e.layout, e.n_agents, col.coordinator.goal_space, cfg.eval_episodes,
                                      e.max_steps, col.coordinator.observe_other_goals, seed=seed("evaluation"),
-                                     device=cfg.device, recurrent_hidden=m.hidden if m.name == "gru" else 0)
+                                     device=cfg.device, recurrent_hidden=m.hidden if m.name == "gru" else 0,
+                                     groups=groups, n_members=cfg.population)
     ppo_generator = torch.Generator().manual_seed(seed("ppo"))
     return Components(col.env, col.coordinator, col.actor, col.critic, learner, evaluator,
                       col.coordinator.goal_space, col.policy, ppo_generator)

@@ -11,6 +11,12 @@ goal), the episode length; the normalised reward = mean group reward / mean best
 goals; and the specialization: for each cooperative goal and agent, over the episodes in which the agent
 succeeded, the share that ended at its most frequent landmark, averaged over goals and agents.
 
+With a population (issue 13) the evaluation plays given groups of members (``groups [K, N]``: the member of each
+slot; :func:`~torchrl_decimsap.population.ordered_groups` picks them): every group gets its own ``episodes``
+worlds per goal, ``eval/reward_normalized`` is the mean over the groups, and every group's and member's
+normalised reward is reported beside the worst group's (``eval/group/<members>/reward_normalized``,
+``eval/member/<m>/reward_normalized``, ``eval/reward_normalized_worst_group``).
+
 :class:`GoalEvaluator` holds what this protocol shares with the authors' fixed-budget one
 (:mod:`.authors_evaluation`, ``eval/reward_normalized_authors``): the env with one world per (goal, slot), the
 seed and the fork of torch's generator.
@@ -28,7 +34,8 @@ from .. import keys
 from ..envs import LandmarksEnv
 from ..goals import GoalSpace
 from ..learners.recurrent import recurrent_primers
-from ..transforms import GoalConditioning
+from ..population import group_name
+from ..transforms import FixedMembers, GoalConditioning
 
 
 def goal_landmark(touches: torch.Tensor, goal_hot: torch.Tensor) -> torch.Tensor:
@@ -39,25 +46,41 @@ def goal_landmark(touches: torch.Tensor, goal_hot: torch.Tensor) -> torch.Tensor
 
 
 class GoalEvaluator:
-    """What both evaluation protocols share (SPEC 6): their own env of ``G * episodes`` worlds, world ``w``
-    holding goal ``w // episodes`` for every agent in every episode, their own seed, and :meth:`run`, which
-    evaluates inside a fork of torch's generator. A protocol implements :meth:`_run`."""
+    """What both evaluation protocols share (SPEC 6): their own env of ``G * W`` worlds, the ``W`` worlds of goal g
+    (``W = episodes``, times the groups with a population when :attr:`GROUP_WORLDS`) holding g for every agent in
+    every episode, their own seed, and :meth:`run`, which evaluates inside a fork of torch's generator. A protocol
+    implements :meth:`_run`.
+
+    ``groups [K, N]`` (with a population of ``n_members``): the members playing the slots. With
+    :attr:`GROUP_WORLDS` every group gets ``episodes`` worlds per goal (world order: goal, group, episode);
+    otherwise the ``episodes`` worlds of a goal take the groups in turn."""
+
+    GROUP_WORLDS = True
 
     def __init__(self, layout, n_agents: int, goal_space: GoalSpace, episodes: int = 10, max_steps: int | None = None,
-                 observe_other_goals: bool = False, seed: int = 0, device="cpu", recurrent_hidden: int = 0):
+                 observe_other_goals: bool = False, seed: int = 0, device="cpu", recurrent_hidden: int = 0,
+                 groups: torch.Tensor | None = None, n_members: int | None = None):
         if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
             raise ValueError(f"episodes={episodes!r} per goal is not allowed; allowed: an integer >= 1")
         self.goal_space, self.episodes, self.n_agents = goal_space, episodes, n_agents
-        G = goal_space.n_goals
-        goals = torch.arange(G).repeat_interleave(episodes).unsqueeze(-1).expand(G * episodes, n_agents)
+        self.groups = None if groups is None else torch.as_tensor(groups, dtype=torch.long)
+        K = 1 if self.groups is None else len(self.groups)
+        self.worlds_per_goal = episodes * K if self.GROUP_WORLDS else episodes
+        G, W = goal_space.n_goals, self.worlds_per_goal
+        goals = torch.arange(G).repeat_interleave(W).unsqueeze(-1).expand(G * W, n_agents)
         self.world_goal = goals[:, 0]
-        base = LandmarksEnv(layout, num_envs=G * episodes, n_agents=n_agents, max_steps=max_steps, device=device,
-                            seed=seed)
+        if self.GROUP_WORLDS:
+            self.world_group = torch.arange(K).repeat_interleave(episodes).repeat(G)
+        else:
+            self.world_group = (torch.arange(episodes) % K).repeat(G)
+        base = LandmarksEnv(layout, num_envs=G * W, n_agents=n_agents, max_steps=max_steps, device=device, seed=seed)
         self.env = TransformedEnv(base, GoalConditioning(goal_space, goals=goals.clone(),
                                                          observe_other_goals=observe_other_goals))
+        if self.groups is not None:  # the population's networks read which member plays each slot
+            self.env.append_transform(FixedMembers(self.groups[self.world_group], n_members))
         if recurrent_hidden:  # a recurrent policy's state, zeroed at every (partial) reset
             self.env.append_transform(InitTracker())
-            self.env.append_transform(recurrent_primers(G * episodes, n_agents, recurrent_hidden, names=("actor",)))
+            self.env.append_transform(recurrent_primers(G * W, n_agents, recurrent_hidden, names=("actor",)))
         self.max_steps = base.max_steps
         self.seed = seed
 
@@ -76,8 +99,8 @@ class GoalEvaluator:
         raise NotImplementedError
 
     def per_goal(self, x: torch.Tensor) -> torch.Tensor:
-        """``[G * episodes, ...]`` per world -> ``[G, episodes, ...]`` per goal."""
-        return x.view(self.goal_space.n_goals, self.episodes, *x.shape[1:])
+        """``[G * W, ...]`` per world -> ``[G, W, ...]`` per goal."""
+        return x.view(self.goal_space.n_goals, self.worlds_per_goal, *x.shape[1:])
 
 
 class CoordinatedEvaluator(GoalEvaluator):
@@ -125,6 +148,20 @@ class CoordinatedEvaluator(GoalEvaluator):
             out[f"{prefix}goal/{name}/reward"] = float(reward_g[g])
             out[f"{prefix}goal/{name}/success_rate"] = float(success_g[g])
             out[f"{prefix}goal/{name}/episode_length"] = float(length_g[g])
+        if self.groups is not None:
+            out.update(self._per_group(group_reward, best_g, prefix))
+        return out
+
+    def _per_group(self, group_reward: torch.Tensor, best_g: torch.Tensor, prefix: str) -> dict[str, float]:
+        """Every group's normalised reward, the worst group's, and every member's (mean over its groups)."""
+        K = len(self.groups)
+        reward_gk = self.per_goal(group_reward.float()).view(self.goal_space.n_goals, K, self.episodes).mean(-1)
+        per_group = reward_gk.sum(0) / best_g.sum()  # [K]
+        out = {f"{prefix}reward_normalized_worst_group": float(per_group.min())}
+        for group, value in zip(self.groups, per_group.tolist()):
+            out[f"{prefix}group/{group_name(group)}/reward_normalized"] = value
+        for m in self.groups.unique().tolist():
+            out[f"{prefix}member/{m}/reward_normalized"] = float(per_group[(self.groups == m).any(-1)].mean())
         return out
 
     def _specialization(self, landmark: torch.Tensor) -> float:

@@ -129,7 +129,7 @@ def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, itera
     if remaining <= 0:
         return
     collection = make_collection(cfg, c, remaining, worker_rng)
-    authors = authors_evaluator(cfg, c.goal_space, c.coordinator.observe_other_goals)
+    authors = authors_evaluator(cfg, c.goal_space, c.coordinator.observe_other_goals, c.evaluator.groups)
     bar = tqdm(total=cfg.total_frames, initial=frames, unit="fr", disable=not cfg.progress, dynamic_ncols=True)
     last_eval, start = {}, time.perf_counter() - wall
     try:
@@ -138,7 +138,7 @@ def _loop(cfg: TrainConfig, c: Components, run_dir: Path, log: MetricsLog, itera
             frames += batch.numel()
             row = {"iteration": iteration, "frames": frames}
             row.update(c.coordinator.update(batch))  # Algorithm 1: the coordinator learns from the batch first
-            row.update(training_measures(batch, c.goal_space))
+            row.update(training_measures(batch, c.goal_space, n_members=cfg.population))
             add_critic_inputs(cfg.algorithm.name, batch, c.actor)
             row.update(c.learner.learn(batch, c.ppo_generator))
             last = frames >= cfg.total_frames

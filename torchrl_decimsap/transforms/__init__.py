@@ -2,5 +2,6 @@
 
 from .coordinator import GoalCoordinator, goal_env
 from .goal_conditioning import GoalConditioning
+from .members import FixedMembers
 
-__all__ = ["GoalConditioning", "GoalCoordinator", "goal_env"]
+__all__ = ["FixedMembers", "GoalConditioning", "GoalCoordinator", "goal_env"]

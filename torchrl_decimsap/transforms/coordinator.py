@@ -10,6 +10,11 @@ every step, so collected batches carry them; the other worlds keep theirs. Place
     batch = env.rollout(250, break_when_any_done=False)
     env.transform[0].update(batch)      # the game and the samplers learn from the finished episodes
 
+With a population (``population=P``, :mod:`torchrl_decimsap.population`) the coordinator also draws, at every
+reset, which members play the slots of each resetting world, before the goals, and writes them as
+``("agents", "member")``; the strategy then reads the drawn members' samplers (and, for gcg, matrices), and
+:meth:`update` feeds each member's sampler and matrix only with the episodes that member played.
+
 Learning happens only in :meth:`update`, from the training episodes that finished in a batch (the strategy's
 own schedule, e.g. the game's split into groups, runs inside it). The coordinated evaluation of SPEC 6 has its
 own env and never touches the coordinator (:class:`~torchrl_decimsap.training.CoordinatedEvaluator`).
@@ -27,6 +32,7 @@ from .. import keys
 from ..coordination import CoordinationStrategy, make_strategy
 from ..goals import GoalSpace
 from ..measures import finished_episodes
+from ..population import MemberDraw
 from ..samplers import GoalSampler, make_sampler
 from .goal_conditioning import GoalConditioning
 from ..seeding import make_generator, stream_seed
@@ -41,23 +47,30 @@ class GoalCoordinator(Transform):
         num_envs: number of worlds of the env it is attached to.
         seed: seed of the coordinator's generator (leaders, messages, draws); ``env.set_seed(s)`` on the stack
             reseeds it with ``stream_seed(s, "coordinator")`` (:func:`.goal_conditioning.seed_stack`).
+        draw: with a population, the :class:`~torchrl_decimsap.population.MemberDraw` of the members playing each
+            world's slots (the sampler then has one row per member); ``None``: the slots are the members.
 
     :meth:`make` builds one from names: ``GoalCoordinator.make("aligned", goal_space, n_agents=2,
     num_envs=64, target_alignment=0.5)``.
     """
 
     seed_stream = "coordinator"
-    PER_WORLD = ("goal_index", "message", "is_leader")
+    PER_WORLD = ("goal_index", "message", "is_leader", "member")
     """Buffers of the worlds' current episodes (everything else in the state dict is learned, or the generator)."""
 
-    def __init__(self, strategy: CoordinationStrategy, sampler: GoalSampler, num_envs: int, seed: int | None = None):
+    def __init__(self, strategy: CoordinationStrategy, sampler: GoalSampler, num_envs: int, seed: int | None = None,
+                 draw: MemberDraw | None = None):
         super().__init__(in_keys=[], out_keys=[])
-        if sampler.n_agents != strategy.n_agents or sampler.n_goals != strategy.goal_space.n_goals:
+        members = strategy.n_agents if draw is None else draw.n_members
+        if draw is not None and (draw.n_slots != strategy.n_agents or strategy.n_members != members):
+            raise ValueError(f"member draw of {draw.n_members} members into {draw.n_slots} slots, strategy for "
+                             f"{strategy.n_members} members and {strategy.n_agents} slots")
+        if sampler.n_agents != members or sampler.n_goals != strategy.goal_space.n_goals:
             raise ValueError(
                 f"sampler is for {sampler.n_agents} agents and {sampler.n_goals} goals, strategy for "
-                f"{strategy.n_agents} agents and {strategy.goal_space.n_goals} goals"
+                f"{members} {'members' if draw is not None else 'agents'} and {strategy.goal_space.n_goals} goals"
             )
-        self.strategy, self.sampler = strategy, sampler
+        self.strategy, self.sampler, self.draw = strategy, sampler, draw
         self.goal_space: GoalSpace = strategy.goal_space
         self.num_envs, self.n_agents = num_envs, strategy.n_agents
         self._rng = make_generator(seed)
@@ -65,6 +78,8 @@ class GoalCoordinator(Transform):
         self.register_buffer("goal_index", torch.zeros(shape, dtype=torch.long))
         self.register_buffer("message", torch.full(shape, -1, dtype=torch.long))
         self.register_buffer("is_leader", torch.zeros(shape, dtype=torch.bool))
+        if draw is not None:  # only with a population, so that checkpoints without one keep their keys
+            self.register_buffer("member", torch.arange(self.n_agents).expand(shape).clone())
 
     @classmethod
     def make(cls, strategy: str, goal_space: GoalSpace, n_agents: int, num_envs: int, sampler: str = "uniform",
@@ -99,6 +114,8 @@ class GoalCoordinator(Transform):
         agents["goal_index"] = Categorical(self.goal_space.n_goals, shape=(B, N), device=device)
         agents["message"] = Unbounded((B, N), dtype=torch.long, device=device)
         agents["is_leader"] = Binary(n=N, shape=(B, N), dtype=torch.bool, device=device)
+        if self.draw is not None:
+            agents["member"] = Categorical(self.draw.n_members, shape=(B, N), device=device)
         return observation_spec
 
     # ----------------------------------------------------------------------------------- reset, step
@@ -106,7 +123,10 @@ class GoalCoordinator(Transform):
         self._check_shape(tensordict_reset.get(keys.AGENTS).batch_size)
         env_ids = keys.reset_env_ids(tensordict, self.num_envs)
         if env_ids.numel():
-            goal, message, leader = self.strategy.assign(env_ids.numel(), self.sampler, self._rng)
+            members = None
+            if self.draw is not None:  # who plays the slots, before the goals (they come from the members)
+                members = self.member[env_ids] = self.draw(env_ids.numel(), self._rng)
+            goal, message, leader = self.strategy.assign(env_ids.numel(), self.sampler, self._rng, members)
             self.goal_index[env_ids], self.message[env_ids], self.is_leader[env_ids] = goal, message, leader
         return self._write(tensordict_reset)
 
@@ -119,6 +139,8 @@ class GoalCoordinator(Transform):
         td.set(keys.GOAL, self.goal_space.multi_hot(self.goal_index).to(device))
         td.set(keys.MESSAGE, self.message.clone().to(device))
         td.set(keys.IS_LEADER, self.is_leader.clone().to(device))
+        if self.draw is not None:
+            td.set(keys.MEMBER, self.member.clone().to(device))
         return td
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -127,10 +149,12 @@ class GoalCoordinator(Transform):
     # ---------------------------------------------------------------------------------------- learning
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """Learn from the training episodes that finished in a collected ``batch``: every agent's sampler from
-        its own outcomes, then the strategy (with its own schedule). Returns the strategy's measures."""
+        its own outcomes (with a population: every member's from the episodes it played), then the strategy (with
+        its own schedule). Returns the strategy's measures."""
         episodes = finished_episodes(batch)
         if episodes.batch_size[0]:
-            self.sampler.update(episodes.get("goal_index"), episodes.get("episode_reward"))
+            self.sampler.update(episodes.get("goal_index"), episodes.get("episode_reward"),
+                                episodes.get("member") if self.draw is not None else None)
         self.strategy.update(episodes, self._rng)
         return self.strategy.measures()
 

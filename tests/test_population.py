@@ -1,0 +1,308 @@
+"""Populations (issue 13): the default is bit-identical to the code before populations, the population path with
+the slots' own members matches the default one, members learn only from the steps they played, groups are drawn
+uniformly, every coordinator runs with a population, and the game spreads one lexicon through a population."""
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchrl_decimsap import keys
+from torchrl_decimsap.coordination.standin import play_population
+from torchrl_decimsap.goals import GoalSpace
+from torchrl_decimsap.hydra_config import compose_config
+from torchrl_decimsap.population import MemberDraw, ordered_groups
+from torchrl_decimsap.samplers import GoalSampler
+from torchrl_decimsap.training import build, train
+from torchrl_decimsap.training.logging import read_metrics
+from torchrl_decimsap.transforms import GoalCoordinator
+
+GOLDEN = Path(__file__).parent / "data" / "default_metrics_before_populations.json"
+TINY = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "algorithm.minibatch_size=16",
+        "algorithm.epochs=1", "total_frames=96", "eval_every=2", "eval_episodes=1", "eval_authors_steps=20",
+        "checkpoint_every=1", "model.hidden=8", "logger=none", "progress=false", "collector.workers=0"]
+
+
+def rows(path):
+    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in read_metrics(path)]
+
+
+def test_the_default_is_bit_identical_to_the_code_before_populations(tmp_path):
+    """The golden rows were written by the commit before populations (f4f1ee5) with these configs; a default run
+    (population=null) must give every number again, bit for bit (same machine type and torch 2.13.0)."""
+    golden = json.loads(GOLDEN.read_text())
+    for name, case in golden["cases"].items():
+        train(compose_config(golden["tiny"] + case["overrides"] + [f"run_dir={tmp_path / name}"]))
+        assert rows(tmp_path / name) == case["rows"], name
+
+
+@pytest.mark.parametrize("coordinator", ["gcg", "centralized"])
+def test_the_population_path_with_the_slots_members_matches_the_default(tmp_path, monkeypatch, coordinator):
+    """population=2 with member n always in slot n (no draw) runs the population code (routed networks, per-member
+    Adam, standardisation, samplers and matrices per member) and must learn what the default learns. Clipping is
+    off: per-member clipping differs from the default's joint one by design. (independent draws its goals in
+    another order with members, so its trajectory differs by construction.)"""
+    over = TINY + [f"coordinator={coordinator}", "algorithm.max_grad_norm=null", "total_frames=160"]
+    train(compose_config(over + [f"run_dir={tmp_path / 'default'}"]))
+    import torchrl_decimsap.training.components as components
+
+    monkeypatch.setattr(components, "MemberDraw", lambda p, n: MemberDraw(p, n, uniform=False))
+    train(compose_config(over + ["population=2", f"run_dir={tmp_path / 'population'}"]))
+    a, b = rows(tmp_path / "default"), rows(tmp_path / "population")
+    assert len(a) == len(b) == 5
+    compared = 0
+    for ra, rb in zip(a, b):
+        for k, v in ra.items():
+            if k.startswith(("train/", "ppo/", "gcg/")) and isinstance(v, float) and v == v:
+                assert rb[k] == pytest.approx(v, rel=1e-4, abs=1e-6), (ra["iteration"], k)
+                compared += 1
+    assert compared > 60
+    wa = torch.load(tmp_path / "default" / "checkpoint.pt", weights_only=False)["learner"]
+    wb = torch.load(tmp_path / "population" / "checkpoint.pt", weights_only=False)["learner"]
+    params = [k for k in wa if "params" in k and wa[k].is_floating_point()]
+    assert params and all(torch.allclose(wa[k], wb[k], atol=1e-5) for k in params)
+
+
+@pytest.mark.parametrize("coordinator", ["independent", "aligned", "centralized", "both_goals", "gcg"])
+def test_a_population_of_4_trains_with_every_coordinator(tmp_path, coordinator):
+    result = train(compose_config(TINY + [f"coordinator={coordinator}", "population=4", f"run_dir={tmp_path}"]))
+    last = rows(tmp_path)[-1]
+    groups = [k for k in last if k.startswith("eval/group/")]
+    assert len(groups) == 8  # 12 ordered pairs, capped at eval_groups=8
+    per_group = [last[k] for k in groups]
+    assert last["eval/reward_normalized"] == pytest.approx(sum(per_group) / 8, abs=1e-6)
+    assert last["eval/reward_normalized_worst_group"] == min(per_group)
+    pairs = {k: v for k, v in last.items() if k.startswith("train/pair/")}
+    assert all(v is None or 0 <= v <= 1 for v in pairs.values())  # NaN (no such episode) is written as null
+    assert set(pairs) == {f"train/pair/{a}-{b}/alignment" for a in range(4) for b in range(a + 1, 4)}
+    assert (tmp_path / "summary.json").exists() and result["final"]["eval/reward_normalized"] == last["eval/reward_normalized"]
+    if coordinator == "gcg":
+        snapshots = torch.load(tmp_path / "snapshots.pt", weights_only=False)["snapshots"]
+        assert snapshots[-1].shape[0] == 4  # one matrix per member
+        assert 0 <= last["gcg/shared_lexicon"] <= last["gcg/shared_message"] <= 1
+
+
+def _collect(c, steps=16):
+    with torch.no_grad():
+        batch = c.env.rollout(steps, c.policy, break_when_any_done=False, auto_reset=True)
+    c.coordinator.update(batch)
+    return batch
+
+
+def _member_rows(learner, member):
+    return {n: p.detach()[member].clone() for n, p in learner.loss.named_parameters()}
+
+
+def test_a_member_that_never_played_keeps_its_weights_and_optimiser_state():
+    c = build(compose_config(TINY + ["coordinator=gcg", "population=4", "env.num_envs=8"]))
+    c.coordinator.draw = MemberDraw(3, 2)  # members 0-2 only (the spec still says 4 members)
+    batch = _collect(c)
+    assert set(batch.get(keys.MEMBER).unique().tolist()) == {0, 1, 2}
+    before = {m: _member_rows(c.learner, m) for m in range(4)}
+    c.learner.learn(batch, c.ppo_generator)
+    after = {m: _member_rows(c.learner, m) for m in range(4)}
+    assert all(torch.equal(before[3][n], after[3][n]) for n in before[3])
+    for m in range(3):
+        assert any(not torch.equal(before[m][n], after[m][n]) for n in before[m]), m
+    steps = [s["step"] for s in c.learner.optimizer.state.values()]
+    assert steps and all(float(s[3]) == 0 and (s[:3] > 0).all() for s in steps)
+    c.coordinator.draw = MemberDraw(4, 2)
+    batch = _collect(c, 48)  # now member 3 plays too, and moves
+    c.learner.learn(batch, c.ppo_generator)
+    assert any(not torch.equal(before[3][n], _member_rows(c.learner, 3)[n]) for n in before[3])
+
+
+def test_a_members_update_depends_only_on_its_own_steps():
+    """Two learners from the same weights learn from the same batch, except that member 2's rewards differ:
+    members 0, 1 and 3 must move exactly alike (a joint clipping norm, a per-slot standardisation or a shared
+    optimiser step would couple them; clipping is made active), member 2 differently."""
+    cfg = compose_config(TINY + ["coordinator=independent", "population=4", "env.num_envs=8",
+                                 "algorithm.max_grad_norm=0.01"])
+    c, twin = build(cfg), build(cfg).learner  # the same seed: the same initial weights
+    batch = _collect(c, 24)
+    played = batch.get(keys.MEMBER)
+    assert set(played.unique().tolist()) == {0, 1, 2, 3}
+    other = batch.clone()
+    reward = other.get(("next", *keys.REWARD))
+    mine = (played == 2).unsqueeze(-1)
+    other.set(("next", *keys.REWARD), torch.where(mine, reward + torch.rand_like(reward), reward))
+    g1, g2 = torch.Generator().manual_seed(0), torch.Generator().manual_seed(0)
+    c.learner.learn(batch, g1)
+    twin.learn(other, g2)
+    for m in (0, 1, 3):
+        a, b = _member_rows(c.learner, m), _member_rows(twin, m)
+        assert all(torch.allclose(a[n], b[n], atol=1e-7) for n in a), m
+    a, b = _member_rows(c.learner, 2), _member_rows(twin, 2)
+    assert any(not torch.allclose(a[n], b[n], atol=1e-6) for n in a)
+
+
+def test_groups_are_drawn_uniformly_from_the_population():
+    gen = torch.Generator().manual_seed(0)
+    for P, N in ((4, 2), (5, 3)):
+        draws = MemberDraw(P, N)(60_000, gen)
+        assert (draws.sort(-1).values.diff(dim=-1) != 0).all()  # distinct members in a world
+        codes = (draws * torch.tensor([P**k for k in range(N)])).sum(-1)
+        counts = torch.bincount(codes, minlength=P**N).float()
+        seen = counts[counts > 0]
+        expected = 60_000 / len(ordered_groups(P, N, 10**6))
+        assert len(seen) == len(ordered_groups(P, N, 10**6))
+        chi2 = float(((seen - expected) ** 2 / expected).sum())
+        assert chi2 < len(seen) + 5 * (2 * len(seen)) ** 0.5  # mean dof, 5 standard deviations
+    assert torch.equal(MemberDraw(4, 2, uniform=False)(3), torch.tensor([[0, 1]] * 3))
+
+
+class OneGoalPerMember(GoalSampler):
+    """Member m always draws goal m: the goals show whose sampler a slot drew from."""
+
+    def probs(self):
+        return torch.eye(self.n_agents, self.n_goals)
+
+
+@pytest.mark.parametrize("strategy", ["independent", "centralized", "gcg"])
+def test_slots_draw_from_their_members_samplers(strategy):
+    space = GoalSpace(3)
+    from torchrl_decimsap.coordination import make_strategy
+
+    game = make_strategy(strategy, space, 2, n_members=4)
+    gen = torch.Generator().manual_seed(0)
+    members = MemberDraw(4, 2)(500, gen)
+    a = game.assign(500, OneGoalPerMember(4, space.n_goals), gen, members)
+    if strategy == "independent":
+        assert torch.equal(a.goal_index, members)
+    elif strategy == "centralized":  # one slot's member chose for both
+        assert ((a.goal_index[:, 0] == members[:, 0]) | (a.goal_index[:, 0] == members[:, 1])).all()
+        assert (a.goal_index[:, 0] == a.goal_index[:, 1]).all()
+    else:  # the leader's goal is its member's
+        leader = a.is_leader.float().argmax(-1)
+        assert torch.equal(a.goal_index.gather(1, leader[:, None]), members.gather(1, leader[:, None]))
+
+
+def test_followers_decode_with_their_members_matrices():
+    space = GoalSpace(3, goal_set="cooperative")
+    from torchrl_decimsap.coordination import make_strategy
+
+    game = make_strategy("gcg", space, 2, n_members=3, messages=5, temperature=1e-4)
+    G = space.n_goals
+    gen = torch.Generator().manual_seed(0)
+    game.matrices.copy_(torch.rand(game.matrices.shape, generator=gen) * 10)  # distinct matrices, near-greedy draws
+    assert len({tuple(game.matrices[m].argmax(-2).tolist()) for m in range(3)}) == 3  # members read differently
+    members = MemberDraw(3, 2)(300, gen)
+    a = game.assign(300, OneGoalPerMember(3, G), gen, members)
+    best_goal = game.matrices.argmax(-2)  # [member, message]
+    follower = (~a.is_leader).float().argmax(-1)
+    expected = best_goal[members.gather(1, follower[:, None]).squeeze(-1), a.message[:, 0]]
+    assert torch.equal(a.goal_index.gather(1, follower[:, None]).squeeze(-1), expected)
+
+
+@pytest.mark.parametrize("population", [4, 8])
+def test_the_game_spreads_one_lexicon_through_a_population(population):
+    """The game alone (stand-in reward: 1 when both hold the same cooperative goal), members drawn per episode:
+    every member ends with the same best message for every goal, which every member reads back."""
+    space = GoalSpace(3, goal_set="cooperative")
+    run = play_population(space, population, updates=40, episodes=500, seed=0)
+    assert run[0]["shared_lexicon"] < 1
+    assert run[-1]["shared_lexicon"] == 1.0 and run[-1]["agreement"] == 1.0 and run[-1]["alignment"] > 0.95
+
+
+def test_a_game_whose_matrices_learn_from_slots_instead_of_members_never_shares_a_lexicon(monkeypatch):
+    """Control for the test above: if the update credited the slots' matrices (0 and 1) instead of the members',
+    members 2 and above would never learn and the lexicon would not be shared."""
+    import torchrl_decimsap.coordination.standin as standin
+
+    def slots_learn(*args, **kwargs):
+        game = make_strategy(*args, **kwargs)
+        game.population = False  # update_once then credits the slots' rows 0 and 1
+        return game
+
+    make_strategy = standin.make_strategy
+    monkeypatch.setattr(standin, "make_strategy", slots_learn)
+    run = play_population(GoalSpace(3, goal_set="cooperative"), 4, updates=40, episodes=500, seed=0)
+    assert run[-1]["shared_lexicon"] < 1
+
+
+def test_the_evaluation_plays_its_groups_in_goal_group_episode_order():
+    c = build(compose_config(TINY + ["population=3", "eval_episodes=2", "eval_groups=4"]))
+    ev = c.evaluator
+    groups = ev.groups.tolist()  # a fixed sample of 4 of the 6 ordered pairs, in lexicographic order
+    assert len(groups) == 4 and groups == [list(g) for g in sorted(set(map(tuple, groups)))] and all(a != b for a, b in groups)
+    td = ev.env.reset()
+    G, K = ev.goal_space.n_goals, len(ev.groups)
+    assert td.get(keys.MEMBER).tolist() == ev.groups.repeat_interleave(2, 0).repeat(G, 1).tolist()
+    assert td.get(keys.GOAL_INDEX)[:, 0].tolist() == torch.arange(G).repeat_interleave(K * 2).tolist()
+    group_reward = ev.world_group.float()  # world of group k scores k
+    out = ev._per_group(group_reward, ev.n_agents * ev.goal_space.rewards, "eval/")
+    best = float((ev.n_agents * ev.goal_space.rewards).sum())
+    for k, group in enumerate(ev.groups.tolist()):
+        assert out[f"eval/group/{group[0]}-{group[1]}/reward_normalized"] == pytest.approx(k * G / best)
+    assert out["eval/reward_normalized_worst_group"] == 0.0
+
+
+def test_a_population_run_resumes_exactly_at_a_checkpoint(tmp_path, monkeypatch):
+    from torchrl_decimsap.learners import PPOLearner
+
+    over = TINY + ["coordinator=gcg", "population=4", "total_frames=160", "checkpoint_every=2"]
+    train(compose_config(over + [f"run_dir={tmp_path / 'whole'}"]))
+    original, calls = PPOLearner.learn, {"n": 0}
+
+    def dies(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(PPOLearner, "learn", dies)
+    with pytest.raises(KeyboardInterrupt):
+        train(compose_config(over + [f"run_dir={tmp_path / 'cut'}"]))
+    monkeypatch.setattr(PPOLearner, "learn", original)
+    state = torch.load(tmp_path / "cut" / "checkpoint.pt", weights_only=False)
+    assert state["coordinator"]["strategy.matrices"].shape[0] == 4 and state["coordinator"]["member"].shape == (4, 2)
+    train(compose_config(over + [f"run_dir={tmp_path / 'cut'}", "resume=true"]))
+    a, b = rows(tmp_path / "whole"), rows(tmp_path / "cut")
+    assert [r["iteration"] for r in b] == [1, 2, 3, 4, 5] and a[:2] == b[:2]
+
+
+def test_a_members_sampler_is_fed_only_with_the_episodes_it_played():
+    from torchrl_decimsap.samplers import LearningProgressSampler
+
+    s = LearningProgressSampler(4, 3, window=2)
+    goal = torch.tensor([[0, 0], [0, 0], [0, 0]])
+    reward = torch.tensor([[1.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
+    members = torch.tensor([[0, 1], [0, 2], [3, 1]])  # member 0 played slot 0 twice, member 1 slot 1 twice, ...
+    s.update(goal, reward, members)
+    assert s.counts[:, 0].tolist() == [2, 2, 1, 1] and (s.counts[:, 1:] == 0).all()
+    assert s.history[0, 0].tolist() == [0, 0, 1, 1] and s.history[1, 0].tolist() == [0, 0, 0, 0]
+    assert s.history[3, 0, -1] == 1 and s.history[2, 0, -1] == 0
+
+
+def test_pair_alignment_counts_only_episodes_with_a_cooperative_goal():
+    import math
+
+    from torchrl_decimsap.measures import pair_alignment
+
+    space = GoalSpace(3)
+    ind, coop = int(space.goal_set_indices("individual")[0]), int(space.goal_set_indices("cooperative")[0])
+    goal = torch.tensor([[coop, coop], [ind, ind], [ind, ind], [coop, ind]])  # individual-only episodes not counted
+    members = torch.tensor([[0, 1], [1, 0], [0, 2], [1, 0]])
+    out = pair_alignment(goal, members, space, 3)
+    assert out["0-1"] == 0.5 and math.isnan(out["0-2"]) and math.isnan(out["1-2"])
+
+
+@pytest.mark.parametrize("strategy", ["independent", "centralized"])
+def test_the_coordinator_hands_its_drawn_members_to_the_strategy(strategy):
+    """On the env: the members written at reset are those whose samplers gave the goals."""
+    from torchrl_decimsap.coordination import make_strategy
+    from torchrl_decimsap.envs import LandmarksEnv
+    from torchrl_decimsap.transforms import goal_env
+
+    space = GoalSpace(3)
+    coordinator = GoalCoordinator(make_strategy(strategy, space, 2, n_members=4), OneGoalPerMember(4, space.n_goals),
+                                  num_envs=64, seed=0, draw=MemberDraw(4, 2))
+    td = goal_env(LandmarksEnv("landmarks3", num_envs=64), coordinator).reset()
+    member, goal = td.get(keys.MEMBER), td.get(keys.GOAL_INDEX)
+    assert (member.sort(-1).values.diff(dim=-1) != 0).all() and len(member.unique()) == 4
+    if strategy == "independent":
+        assert torch.equal(goal, member)
+    else:
+        assert ((goal == member[:, :1]) | (goal == member[:, 1:])).all(-1).all() and (goal[:, 0] == goal[:, 1]).all()
