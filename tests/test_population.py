@@ -78,6 +78,10 @@ def test_a_population_of_4_trains_with_every_coordinator(tmp_path, coordinator):
     assert all(v is None or 0 <= v <= 1 for v in pairs.values())  # NaN (no such episode) is written as null
     assert set(pairs) == {f"train/pair/{a}-{b}/alignment" for a in range(4) for b in range(a + 1, 4)}
     assert (tmp_path / "summary.json").exists() and result["final"]["eval/reward_normalized"] == last["eval/reward_normalized"]
+    table = json.loads((tmp_path / "cross_play.json").read_text())
+    assert (tmp_path / "cross_play.png").exists() and len(table["coordinated"]) == 4
+    assert json.loads((tmp_path / "summary.json").read_text())["cross_play"]["game"].keys() == {"mean", "worst"}
+    assert table["game_rows"] == ("leader" if coordinator == "gcg" else "slot 0 member")
     if coordinator == "gcg":
         snapshots = torch.load(tmp_path / "snapshots.pt", weights_only=False)["snapshots"]
         assert snapshots[-1].shape[0] == 4  # one matrix per member
@@ -306,3 +310,36 @@ def test_the_coordinator_hands_its_drawn_members_to_the_strategy(strategy):
         assert torch.equal(goal, member)
     else:
         assert ((goal == member[:, :1]) | (goal == member[:, 1:])).all(-1).all() and (goal[:, 0] == goal[:, 1]).all()
+
+
+@pytest.mark.parametrize("coordinator", ["centralized", "gcg"])
+def test_cross_play_tables_put_each_pairs_episodes_in_its_cell(monkeypatch, coordinator):
+    """Episodes score their best reward exactly when member 0 plays slot 0, else 0: the coordinated table must be 1
+    on row 0 and 0 elsewhere; the game table too without a leader, and with gcg's leader drawn uniformly among the
+    slots, about 0.5 on the leader-0 row and on the follower-0 column."""
+    import torchrl_decimsap.training.cross_play as cp
+    import torchrl_decimsap.training.evaluation as evaluation
+
+    def scripted(env, policy, max_steps, goal_hot):
+        members, conditioning = env.transform[-1].members, env.transform[0]
+        best = conditioning.goal_space.reward(torch.as_tensor(conditioning._fixed_goals)).sum(-1)
+        B = env.batch_size[0]
+        return (torch.where(members[:, 0] == 0, best, torch.zeros_like(best)), torch.zeros(B, dtype=torch.bool),
+                torch.zeros(B), torch.full((B, 2), -1))
+
+    monkeypatch.setattr(cp, "play_episodes", scripted)
+    monkeypatch.setattr(evaluation, "play_episodes", scripted)
+    cfg = compose_config(TINY + [f"coordinator={coordinator}", "population=3", "eval_episodes=20"])
+    table = cp.cross_play(cfg, build(cfg))
+    coordinated, game = torch.tensor(table["coordinated"]), torch.tensor(table["game"])
+    off = ~torch.eye(3, dtype=torch.bool)
+    assert coordinated.diagonal().isnan().all() and game.diagonal().isnan().all()
+    slot0 = torch.zeros(3, 3)
+    slot0[0] = 1.0
+    assert torch.allclose(coordinated[off], slot0[off])
+    if coordinator == "centralized":
+        assert torch.allclose(game[off], slot0[off])
+    else:  # the leader is in slot 0 half of the time
+        expected = torch.zeros(3, 3)
+        expected[0], expected[:, 0] = 0.5, 0.5
+        assert torch.allclose(game[off], expected[off], atol=0.15), game

@@ -192,7 +192,8 @@ class GoalCoordinationGame(CoordinationStrategy):
     def figures(self, snapshots: list[torch.Tensor], run_dir, title: str) -> list:
         from ..analysis.plots import plot_matrices
 
-        return [plot_matrices(self.matrices, self.goal_space.names, run_dir / "gcg_matrices.png", title)]
+        return [plot_matrices(self.matrices, self.goal_space.names, run_dir / "gcg_matrices.png", title,
+                              owner="member" if self.population else "agent")]
 
 
 @dataclass

@@ -45,6 +45,33 @@ def goal_landmark(touches: torch.Tensor, goal_hot: torch.Tensor) -> torch.Tensor
     return torch.where(on_goal.any(-1), on_goal.float().argmax(-1), torch.full(on_goal.shape[:-1], -1))
 
 
+def play_episodes(env, policy, max_steps: int, goal_hot: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """One fresh, complete episode in every world of ``env`` (no reset after it ends); per world ``[B]``: the group
+    reward, success (every agent achieved its goal), the length, and ``[B, N]`` the goal landmark each agent stood
+    on when it succeeded (-1: none; ``goal_hot [B, 1 or N, L]``: the goals' landmarks)."""
+    B, N = env.batch_size[0], env.observation_spec[keys.AGENTS].shape[-1]
+    finished = torch.zeros(B, dtype=torch.bool)
+    group_reward, length = torch.zeros(B), torch.zeros(B)
+    success = torch.zeros(B, dtype=torch.bool)
+    landmark = torch.full((B, N), -1, dtype=torch.long)  # where each agent stood when it succeeded
+    td = env.reset()
+    for t in range(max_steps):
+        td = env.step(policy(td))
+        nxt = td.get("next")
+        reward = nxt.get(keys.REWARD).squeeze(-1).cpu()
+        hit = (reward > 0) & (landmark < 0) & ~finished.unsqueeze(-1)
+        landmark = torch.where(hit, goal_landmark(nxt.get(keys.TOUCHES).cpu(), goal_hot), landmark)
+        done = nxt.get(keys.DONE).squeeze(-1).cpu() & ~finished
+        group_reward = torch.where(done, nxt.get(keys.EPISODE_REWARD).squeeze(-1).cpu().sum(-1), group_reward)
+        success = torch.where(done, nxt.get(keys.AGENT_TERMINATED).squeeze(-1).cpu().all(-1), success)
+        length = torch.where(done, torch.tensor(float(t + 1)), length)
+        finished |= done
+        if finished.all():
+            break
+        td = step_mdp(td)  # no reset: every world plays exactly one episode
+    return group_reward, success, length, landmark
+
+
 class GoalEvaluator:
     """What both evaluation protocols share (SPEC 6): their own env of ``G * W`` worlds, the ``W`` worlds of goal g
     (``W = episodes``, times the groups with a population when :attr:`GROUP_WORLDS`) holding g for every agent in
@@ -107,28 +134,8 @@ class CoordinatedEvaluator(GoalEvaluator):
     """Runs ``episodes`` fresh episodes per goal of ``goal_space`` with a policy; :meth:`run` returns measures."""
 
     def _run(self, policy, prefix: str) -> dict[str, float]:
-        env, B, N = self.env, self.env.batch_size[0], self.n_agents
-        finished = torch.zeros(B, dtype=torch.bool)
-        group_reward, length = torch.zeros(B), torch.zeros(B)
-        success = torch.zeros(B, dtype=torch.bool)
-        landmark = torch.full((B, N), -1, dtype=torch.long)  # where each agent stood when it succeeded
         goal_hot = self.goal_space.multi_hot(self.world_goal).bool().unsqueeze(1)  # [B, 1, L]
-        td = env.reset()
-        for t in range(self.max_steps):
-            td = env.step(policy(td))
-            nxt = td.get("next")
-            reward = nxt.get(keys.REWARD).squeeze(-1).cpu()
-            hit = (reward > 0) & (landmark < 0) & ~finished.unsqueeze(-1)
-            landmark = torch.where(hit, goal_landmark(nxt.get(keys.TOUCHES).cpu(), goal_hot), landmark)
-            done = nxt.get(keys.DONE).squeeze(-1).cpu() & ~finished
-            group_reward = torch.where(done, nxt.get(keys.EPISODE_REWARD).squeeze(-1).cpu().sum(-1), group_reward)
-            success = torch.where(done, nxt.get(keys.AGENT_TERMINATED).squeeze(-1).cpu().all(-1), success)
-            length = torch.where(done, torch.tensor(float(t + 1)), length)
-            finished |= done
-            if finished.all():
-                break
-            td = step_mdp(td)  # no reset: every world plays exactly one episode
-        return self._measures(group_reward, success, length, landmark, prefix)
+        return self._measures(*play_episodes(self.env, policy, self.max_steps, goal_hot), prefix)
 
     def _measures(self, group_reward, success, length, landmark, prefix) -> dict[str, float]:
         gs, N = self.goal_space, self.n_agents

@@ -11,7 +11,8 @@
 Run directory: ``config.yaml`` (the composed config), ``provenance.json`` (code and versions of every start),
 ``metrics.jsonl``, ``checkpoint.pt``, ``snapshots.pt`` (strategies with a snapshot, e.g. gcg's matrices, at every
 evaluation), and at the end ``curves.png``, the strategy's figures (gcg: ``gcg_matrices.png``) and
-``summary.json``. ``summary.json`` is written last: a directory
+``summary.json`` (with a population also ``cross_play.json`` and ``cross_play.png``,
+:mod:`.cross_play`). ``summary.json`` is written last: a directory
 without it is an unfinished run, which ``resume=true`` continues from its last checkpoint to the same total
 budget (:mod:`.run_dir` says what a start may do with a directory).
 
@@ -182,11 +183,18 @@ def finish(run_dir: Path, cfg: TrainConfig, c: Components, snapshots: dict) -> d
     title = f"{cfg.coordinator.strategy}, {cfg.env.layout}, beta={cfg.beta}, seed={cfg.seed}"
     figure = plot_curves(rows, run_dir / "curves.png", title)
     c.coordinator.strategy.figures(snapshots["snapshots"], run_dir, title)
+    cross = None
+    if cfg.population is not None and cfg.env.n_agents == 2:  # do the members' policies fit together?
+        from .cross_play import write_cross_play
+
+        cross = write_cross_play(run_dir, cfg, c, title)
     evals = [r for r in rows if r.get("eval/reward_normalized") is not None]
     final = {k: v for k, v in (evals[-1] if evals else {}).items() if not k.startswith(("eval/goal/", "train/goal/"))}
     summary = {"run_dir": str(run_dir), "figure": str(figure), "frames": rows[-1]["frames"] if rows else 0,
                "iterations": rows[-1]["iteration"] if rows else 0,
                "wall_time_s": rows[-1]["wall_time_s"] if rows else 0.0, "final": final}
+    if cross is not None:
+        summary["cross_play"] = {k: _off_diagonal_stats(cross[k]) for k in ("coordinated", "game")}
     tmp = run_dir / f"{SUMMARY}.tmp"
     tmp.write_text(json.dumps(summary, indent=1))
     tmp.replace(run_dir / SUMMARY)
@@ -195,6 +203,12 @@ def finish(run_dir: Path, cfg: TrainConfig, c: Components, snapshots: dict) -> d
                         if k in ("eval/reward_normalized", "eval/success_rate", "train/alignment")
                         and isinstance(v, float)))
     return {"run_dir": str(run_dir), "final": final, "summary": text}
+
+
+def _off_diagonal_stats(table: list[list[float]]) -> dict[str, float]:
+    values = torch.tensor(table).flatten()
+    values = values[~values.isnan()]
+    return {"mean": float(values.mean()), "worst": float(values.min())} if values.numel() else {}
 
 
 __all__ = ["finish", "resolve_run_dir", "train"]
