@@ -42,6 +42,21 @@ class MemberDraw:
         return keys.argsort(-1)[:, : self.n_slots].contiguous()
 
 
+class FixedGroup(MemberDraw):
+    """The same ``members`` (one per slot, distinct, below ``n_members``) in every episode: to record or inspect
+    one group of a trained population (:mod:`torchrl_decimsap.training.record`)."""
+
+    def __init__(self, n_members: int, members):
+        members = [int(m) for m in members]
+        super().__init__(n_members, len(members))
+        if len(set(members)) != len(members) or not all(0 <= m < n_members for m in members):
+            raise ValueError(f"members {members} must be distinct members of the population, in [0, {n_members})")
+        self.members = torch.tensor(members)
+
+    def __call__(self, count: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        return self.members.expand(count, self.n_slots).clone()
+
+
 def ordered_groups(n_members: int, n_slots: int, cap: int, generator: torch.Generator | None = None) -> torch.Tensor:
     """``[K, n_slots]``: the groups an evaluation plays. All ordered groups of distinct members (in lexicographic
     order) when there are at most ``cap`` of them, else ``cap`` of them drawn without replacement with
@@ -58,4 +73,4 @@ def group_name(group) -> str:
     return "-".join(str(int(m)) for m in group)
 
 
-__all__ = ["MemberDraw", "group_name", "ordered_groups"]
+__all__ = ["FixedGroup", "MemberDraw", "group_name", "ordered_groups"]

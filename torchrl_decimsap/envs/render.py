@@ -26,6 +26,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from PIL import Image, ImageDraw
 
+from .annotate import EpisodeInfo, annotate
 from .layouts import AGENT_RADIUS, Layout
 
 FLOOR_COLOR = (40, 40, 40)
@@ -124,22 +125,52 @@ def record_episode(
     ``env`` is a TorchRL env whose base env is a :class:`~.landmarks.LandmarksEnv` (a ``TransformedEnv`` is
     fine). Actions come from ``policy(td)`` when given, else from ``env.rand_action(td)``. One frame is drawn
     after the reset and one after each step, until world ``index`` is done or after ``max_steps`` steps
-    (default: the base env's ``max_steps``). Agents touching a landmark on a step are outlined in white.
+    (default: the base env's ``max_steps``). Agents touching a landmark on a step are outlined in white. When the
+    env carries goals (a goal stack), every frame is annotated (:mod:`.annotate`: goal rings, achieved marks,
+    slots, members, the leader and its message, the step); :func:`~torchrl_decimsap.training.record.record_run`
+    records a trained run's checkpoint.
     """
     from torchrl.envs.utils import step_mdp
 
     base = getattr(env, "base_env", env)
     max_steps = base.max_steps if max_steps is None else int(max_steps)
     td = env.reset()
-    frames = [render_env(base, index, size)]
-    for _ in range(max_steps):
+    info = _episode_info(td, base, index)
+
+    def frame(step, touches=None, achieved=None):
+        image = render_env(base, index, size, touches)
+        if info is None:
+            return image
+        return annotate(image, base.layout, base.world.positions[index].cpu(), info, step, achieved)
+
+    frames = [frame(0)]
+    for t in range(max_steps):
         td = policy(td) if policy is not None else env.rand_action(td)
         td = env.step(td)
-        frames.append(render_env(base, index, size, td.get(("next", "agents", "touches"))[index]))
-        if bool(td.get(("next", "done"))[index].any()):
+        nxt = td.get("next")
+        achieved = nxt.get(("agents", "terminated"), None)
+        frames.append(frame(t + 1, nxt.get(("agents", "touches"))[index],
+                            None if achieved is None else achieved[index].cpu().numpy()))
+        if bool(nxt.get("done")[index].any()):
             break
         td = step_mdp(td)
     return write_gif(frames, path, fps)
+
+
+def _episode_info(td, base, index: int):
+    """The episode's goals, members, leader and message in world ``index`` of a reset tensordict, or ``None``
+    when it carries no goals."""
+    goal = td.get(("agents", "goal"), None)
+    if goal is None:
+        return None
+    hot = goal[index].cpu().numpy() > 0
+    names = ["".join("1" if b else "0" for b in row) for row in hot]
+    member = td.get(("agents", "member"), None)
+    leader = td.get(("agents", "is_leader"), None)
+    message = td.get(("agents", "message"), None)
+    return EpisodeInfo(hot, names, None if member is None else member[index].tolist(),
+                       [] if leader is None else leader[index].tolist(),
+                       -1 if message is None else int(message[index, 0]))
 
 
 class FrameWindow:
