@@ -13,7 +13,7 @@ from torchrl_decimsap.analysis.statistics import interval_estimates, iqm
 from torchrl_decimsap.hydra_config import compose_config
 
 PRESETS = ["main_6landmarks", "main_3landmarks", "gcg_schedules", "cooperative_only", "both_goals_ctde", "recurrent",
-           "learning_progress", "beta", "messages"]
+           "learning_progress", "beta", "messages", "population"]
 
 
 def test_iqm_and_intervals_by_hand():
@@ -153,6 +153,7 @@ def test_paper_reference_for_six_landmarks_beta_2_only():
     assert ref("experiment=main_6landmarks", "coordinator=centralized") == (0.9166, None, 42_600_000)
     assert ref("experiment=main_6landmarks", "coordinator=aligned") == (0.9133, 0.0027, 42_600_000)
     assert ref("experiment=main_6landmarks", "coordinator=aligned", "coordinator.target_alignment=0.5") is not None
+    assert ref("experiment=main_6landmarks", "coordinator=gcg", "population=4") is None
     assert ref("experiment=main_6landmarks", "coordinator=aligned", "coordinator.p=0.5") is None
     assert ref("experiment=main_6landmarks", "coordinator=aligned", "coordinator.target_alignment=0.8") is None
     assert ref("experiment=main_3landmarks", "coordinator=gcg") is None

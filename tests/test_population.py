@@ -343,3 +343,18 @@ def test_cross_play_tables_put_each_pairs_episodes_in_its_cell(monkeypatch, coor
         expected = torch.zeros(3, 3)
         expected[0], expected[:, 0] = 0.5, 0.5
         assert torch.allclose(game[off], expected[off], atol=0.15), game
+
+
+def test_the_reports_population_table_reads_first_reaches_and_the_worst_group():
+    from torchrl_decimsap.analysis.population_report import population_lines
+    from torchrl_decimsap.analysis.runs import Run
+
+    rows = [{"iteration": i, "frames": 1_000_000 * i, "train/alignment": 0.5 if i < 20 else 0.95,
+             "gcg/shared_lexicon": 1.0 if i >= 25 else 0.5} for i in range(1, 41)]
+    rows[-1].update({"eval/reward_normalized": 0.8, "eval/reward_normalized_worst_group": 0.6})
+    run = Run("r", {"population": 4, "seed": 0}, rows, {}, method="gcg")
+    plain = Run("p", {"population": None, "seed": 0}, rows, {}, method="default")
+    assert population_lines({"default": [plain]}) == []
+    line = population_lines({"gcg": [run], "default": [plain]})[-1]
+    # alignment: the 10-row mean first reaches 0.9 at row 28 (rows 19-28: one at 0.5 and nine at 0.95 give 0.905)
+    assert line == "| gcg | 4 | 0.800 +- 0.000 | 0.600 +- 0.000 | 1.000 +- 0.000 | 28.0 M | 25.0 M |"

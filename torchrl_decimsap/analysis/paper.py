@@ -38,6 +38,8 @@ def paper_reference(config: dict) -> tuple[float, float | None, int] | None:
     """The paper's ``(mean, std, env steps)`` for a run's config (:data:`PAPER_FINAL`), None when it has none or
     when the run is not comparable (:data:`COMPARABLE`). The aligned baseline matches only at its default, 50 %
     target (neither ``p`` nor another target given)."""
+    if config.get("population") is not None:  # the paper trains the arena's two agents, no population
+        return None
     for path, value in COMPARABLE.items():
         got = _get(config, path)
         if got is not None and got != value:
