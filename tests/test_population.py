@@ -358,3 +358,20 @@ def test_the_reports_population_table_reads_first_reaches_and_the_worst_group():
     line = population_lines({"gcg": [run], "default": [plain]})[-1]
     # alignment: the 10-row mean first reaches 0.9 at row 28 (rows 19-28: one at 0.5 and nine at 0.95 give 0.905)
     assert line == "| gcg | 4 | 0.800 +- 0.000 | 0.600 +- 0.000 | 1.000 +- 0.000 | 28.0 M | 25.0 M |"
+
+
+def test_a_member_absent_from_a_group_of_episodes_keeps_its_matrix():
+    """The decay of cells without data applies to the members that played: a member absent from every episode of
+    an update is untouched (without populations, both agents play every episode and the rule is unchanged)."""
+    from torchrl_decimsap.coordination import make_strategy
+
+    space = GoalSpace(3, goal_set="cooperative")
+    game = make_strategy("gcg", space, 2, n_members=4, schedule="batch")
+    game.matrices.fill_(0.5)
+    episodes = TensorDict({"goal_index": torch.tensor([[0, 0]]), "message": torch.tensor([[3, 3]]),
+                           "is_leader": torch.tensor([[True, False]]), "episode_reward": torch.tensor([[1.0, 1.0]]),
+                           "member": torch.tensor([[2, 0]])}, batch_size=[1, 2])
+    game.update(episodes)
+    assert (game.matrices[[1, 3]] == 0.5).all()  # absent: unchanged
+    for m in (0, 2):  # present: the played cell moves toward 1, every other cell decays toward 0
+        assert game.matrices[m, 0, 3] == pytest.approx(0.55) and game.matrices[m, 1, 0] == pytest.approx(0.45)

@@ -18,7 +18,8 @@ one update per batch, as the paper's Algorithm 1 is written.
 With a population (``n_members`` > the ``n_agents`` slots, :mod:`torchrl_decimsap.population`) every member
 holds its own matrix; the leader is one of the slots, drawn uniformly, the message comes from the matrix of the
 member in that slot, each follower decodes it with its own member's matrix, and each member's matrix learns
-only from the episodes it played. The game's measures then run over every ordered pair of members, and the
+only from the episodes it played: an update over a group of episodes changes the matrices of the members that
+played one of them (their cells without data decaying as above) and leaves the others' as they are. The game's measures then run over every ordered pair of members, and the
 lexicon's sharedness says how far one convention has spread through the population (:meth:`lexicon`).
 
 With M smaller than the number of goals some goals cannot get a message of their own and the game can
@@ -125,11 +126,13 @@ class GoalCoordinationGame(CoordinationStrategy):
                 self.update_once(episodes[group])
 
     def update_once(self, episodes: TensorDictBase) -> None:
-        """One matrix update from finished episodes ``[E, N]`` (those with a message)."""
+        """One matrix update from finished episodes ``[E, N]`` (those with a message). With a population only the
+        members that played one of these episodes update (the decay of cells without data included); the others
+        keep their matrices, as their networks keep their weights."""
         message = episodes.get("message")
         played = message[:, 0] >= 0
         if not played.any():
-            if not self.keep_unvisited:
+            if not self.keep_unvisited and not self.population:
                 self.matrices.mul_(1 - self.alpha)
             return
         goal = episodes.get("goal_index")[played]
@@ -142,7 +145,12 @@ class GoalCoordinationGame(CoordinationStrategy):
         counts = torch.zeros(N * G * M).index_add_(0, cell.reshape(-1), torch.ones(cell.numel())).view(N, G, M)
         mean = sums / counts.clamp(min=1)
         updated = (1 - self.alpha) * self.matrices + self.alpha * mean
-        self.matrices.copy_(torch.where(counts > 0, updated, self.matrices) if self.keep_unvisited else updated)
+        if self.keep_unvisited:
+            updated = torch.where(counts > 0, updated, self.matrices)
+        elif self.population:  # a member absent from these episodes learns nothing from them
+            present = torch.bincount(owner.reshape(-1), minlength=N) > 0
+            updated = torch.where(present[:, None, None], updated, self.matrices)
+        self.matrices.copy_(updated)
 
     # ---------------------------------------------------------------------------------------- measures
     def decoded(self) -> torch.Tensor:
