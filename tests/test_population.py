@@ -86,6 +86,7 @@ def test_a_population_of_4_trains_with_every_coordinator(tmp_path, coordinator):
         snapshots = torch.load(tmp_path / "snapshots.pt", weights_only=False)["snapshots"]
         assert snapshots[-1].shape[0] == 4  # one matrix per member
         assert 0 <= last["gcg/shared_lexicon"] <= last["gcg/shared_message"] <= 1
+        assert 0 <= last["gcg/shared_lexicon_cooperative"] <= 1
 
 
 def _collect(c, steps=16):
@@ -350,14 +351,15 @@ def test_the_reports_population_table_reads_first_reaches_and_the_worst_group():
     from torchrl_decimsap.analysis.runs import Run
 
     rows = [{"iteration": i, "frames": 1_000_000 * i, "train/alignment": 0.5 if i < 20 else 0.95,
-             "gcg/shared_lexicon": 1.0 if i >= 25 else 0.5} for i in range(1, 41)]
+             "gcg/shared_lexicon": 1.0 if i >= 25 else 0.5, "gcg/shared_lexicon_cooperative": 1.0 if i >= 12 else 0.0}
+            for i in range(1, 41)]
     rows[-1].update({"eval/reward_normalized": 0.8, "eval/reward_normalized_worst_group": 0.6})
     run = Run("r", {"population": 4, "seed": 0}, rows, {}, method="gcg")
     plain = Run("p", {"population": None, "seed": 0}, rows, {}, method="default")
     assert population_lines({"default": [plain]}) == []
     line = population_lines({"gcg": [run], "default": [plain]})[-1]
     # alignment: the 10-row mean first reaches 0.9 at row 28 (rows 19-28: one at 0.5 and nine at 0.95 give 0.905)
-    assert line == "| gcg | 4 | 0.800 +- 0.000 | 0.600 +- 0.000 | 1.000 +- 0.000 | 28.0 M | 25.0 M |"
+    assert line == "| gcg | 4 | 0.800 +- 0.000 | 0.600 +- 0.000 | 1.000 +- 0.000 | 28.0 M | 25.0 M | 12.0 M |"
 
 
 def test_a_member_absent_from_a_group_of_episodes_keeps_its_matrix():
@@ -375,3 +377,20 @@ def test_a_member_absent_from_a_group_of_episodes_keeps_its_matrix():
     assert (game.matrices[[1, 3]] == 0.5).all()  # absent: unchanged
     for m in (0, 2):  # present: the played cell moves toward 1, every other cell decays toward 0
         assert game.matrices[m, 0, 3] == pytest.approx(0.55) and game.matrices[m, 1, 0] == pytest.approx(0.45)
+
+
+def test_the_lexicon_measures_on_hand_made_matrices():
+    from torchrl_decimsap.coordination import make_strategy
+
+    space = GoalSpace(3)  # goals 0-2 individual, 3-5 cooperative
+    game = make_strategy("gcg", space, 2, n_members=3, messages=6)
+    for m in range(3):
+        game.matrices[m] = torch.eye(6)  # goal g <-> message g for everyone
+    game.matrices[1, 0], game.matrices[1, 2] = torch.eye(6)[2], torch.eye(6)[0]  # member 1 swaps two individual goals
+    out = game.lexicon()
+    assert out == pytest.approx({"shared_message": 4 / 6, "shared_lexicon": 4 / 6, "shared_lexicon_cooperative": 1.0})
+    # member 2 still sends message 5 for goal 5 but reads message 5 as goal 0: goal 5 is not understood by all
+    game.matrices[2, 0, 0], game.matrices[2, 0, 5], game.matrices[2, 5, 5] = 3.0, 2.0, 1.5
+    assert game.matrices[2].argmax(-1)[[0, 5]].tolist() == [0, 5] and game.matrices[2].argmax(-2)[5] == 0
+    out = game.lexicon()
+    assert out == pytest.approx({"shared_message": 4 / 6, "shared_lexicon": 3 / 6, "shared_lexicon_cooperative": 2 / 3})

@@ -2,7 +2,7 @@
 worst group beside the mean over groups, the lexicon's sharedness, and the env steps at which each seed first
 reaches training alignment >= 0.9 (mean over 10 consecutive logged training rows) and a fully shared lexicon
 (``gcg/shared_lexicon`` = 1: every member's best message for every goal is the same and every member reads it
-back).
+back), and the same over the cooperative goals only (``gcg/shared_lexicon_cooperative``).
 
 From an export the training rows are every 10th iteration, so a first reach is known to that resolution.
 """
@@ -39,17 +39,20 @@ def population_lines(groups: dict[str, list[Run]]) -> list[str]:
              f"per seed at which training alignment, averaged over 10 logged rows, reaches {ALIGNED} and at which the "
              "lexicon is fully shared):", "",
              "| method | members | eval mean over groups | eval worst group | shared lexicon (final) | "
-             f"alignment >= {ALIGNED} at | lexicon shared at |", "|---|---|---|---|---|---|---|"]
+             f"alignment >= {ALIGNED} at | lexicon shared at | cooperative lexicon shared at |",
+             "|---|---|---|---|---|---|---|---|"]
     for m, rs in methods.items():
         mean = _nan_stats([final(r, "eval/reward_normalized") for r in rs])
         worst = _nan_stats([final(r, "eval/reward_normalized_worst_group") for r in rs])
         lexicon = _nan_stats([final(r, "gcg/shared_lexicon") for r in rs])
         align = [first_frames(r, "train/alignment", ALIGNED, window=10) for r in rs]
+        game = lexicon[0] == lexicon[0]
         shared = [first_frames(r, "gcg/shared_lexicon", 1.0) for r in rs]
-        lexicon_cell = "n/a" if lexicon[0] != lexicon[0] else f"{lexicon[0]:.3f} +- {lexicon[1]:.3f}"
+        cooperative = [first_frames(r, "gcg/shared_lexicon_cooperative", 1.0) for r in rs]
+        lexicon_cell = f"{lexicon[0]:.3f} +- {lexicon[1]:.3f}" if game else "n/a"
         lines.append(f"| {m} | {rs[0].config['population']} | {mean[0]:.3f} +- {mean[1]:.3f} | "
                      f"{worst[0]:.3f} +- {worst[1]:.3f} | {lexicon_cell} | {_reach_cell(align)} | "
-                     f"{_reach_cell(shared) if lexicon[0] == lexicon[0] else 'n/a'} |")
+                     f"{_reach_cell(shared) if game else 'n/a'} | {_reach_cell(cooperative) if game else 'n/a'} |")
     return lines
 
 

@@ -172,11 +172,15 @@ class GoalCoordinationGame(CoordinationStrategy):
     def lexicon(self) -> dict[str, float]:
         """How shared the members' lexicon is: ``shared_message``, the share of goals for which every member's
         best message is the same; ``shared_lexicon``, the share for which, in addition, every member decodes that
-        message back to the goal (one convention understood by everyone)."""
+        message back to the goal (one convention understood by everyone); ``shared_lexicon_cooperative``, the same
+        over the cooperative goals only (an individual goal read as another individual goal costs nothing)."""
         best_message = self.matrices.argmax(-1)  # [N, G]
         same = (best_message == best_message[:1]).all(0)  # [G]
         understood = self.decoded().diagonal(dim1=0, dim2=1).all(-1)  # [G]: every member decodes its own message
-        return {"shared_message": float(same.float().mean()), "shared_lexicon": float((same & understood).float().mean())}
+        shared = same & understood
+        coop = self.goal_space.is_cooperative
+        return {"shared_message": float(same.float().mean()), "shared_lexicon": float(shared.float().mean()),
+                "shared_lexicon_cooperative": float(shared[coop].float().mean()) if coop.any() else float("nan")}
 
     def message_entropy(self) -> torch.Tensor:
         """``[N, G]``: entropy (nats) of each agent's message distribution softmax(C_n[g, :] / T) per goal."""
