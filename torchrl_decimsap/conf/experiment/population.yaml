@@ -16,6 +16,7 @@ logger:
 hydra:
   sweep:
     dir: multirun/population  # stable: the same command with resume=true continues the sweep
+    subdir: ${hydra.job.num}_${coordinator.strategy}_p${population}_s${seed}
   sweeper:
     params:  # the first key varies slowest: seed-major, so a cut-off sweep holds whole seeds of every size
       seed: 0,1,2
