@@ -33,6 +33,21 @@ def test_presets_compose(preset):
     assert cfg.threads == 1 and cfg.logger.group == preset
 
 
+@pytest.mark.parametrize("preset", PRESETS)
+def test_a_presets_sweep_folder_is_its_own_so_that_resume_finds_it(preset):
+    """The preset's stable ``hydra.sweep.dir`` must win over the root config's dated one (the root's values come
+    before the experiment's in the defaults list), or ``-m experiment=<preset> resume=true`` would start afresh."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from torchrl_decimsap.hydra_config import CONF_DIR, register_configs
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=[f"experiment={preset}"], return_hydra_config=True)
+    assert OmegaConf.to_container(cfg.hydra.sweep)["dir"] == f"multirun/{preset}"
+
+
 def test_joblib_multirun_and_report(tmp_path):
     tiny = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "algorithm.minibatch_size=16",
             "algorithm.epochs=1", "total_frames=64", "eval_every=1", "eval_episodes=1", "model.hidden=8",

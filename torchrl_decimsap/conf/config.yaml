@@ -9,8 +9,8 @@ defaults:
   - sampler: uniform
   - logger: csv
   - algorithm: ippo  # after model and env: the *_paper presets also set model.hidden and env.num_envs
+  - _self_  # before the experiment: a preset's values (its hydra.sweep.dir and subdir too) override the root's
   - optional experiment: null
-  - _self_
 
 beta: 2.0
 seed: 0
