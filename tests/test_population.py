@@ -394,3 +394,16 @@ def test_the_lexicon_measures_on_hand_made_matrices():
     assert game.matrices[2].argmax(-1)[[0, 5]].tolist() == [0, 5] and game.matrices[2].argmax(-2)[5] == 0
     out = game.lexicon()
     assert out == pytest.approx({"shared_message": 4 / 6, "shared_lexicon": 3 / 6, "shared_lexicon_cooperative": 2 / 3})
+
+
+@pytest.mark.parametrize("overrides", [["algorithm=mappo", "sampler=learning_progress", "population=3"],
+                                       ["collector.workers=1", "population=3"]])
+def test_a_population_trains_with_a_ctde_critic_and_through_collection_workers(tmp_path, overrides):
+    """CTDE critics read the arena's agents and route to their members; workers draw members and carry them."""
+    train(compose_config(TINY + ["coordinator=gcg", *overrides, f"run_dir={tmp_path}"]))
+    last = rows(tmp_path)[-1]
+    assert len([k for k in last if k.startswith("eval/group/")]) == 6 and last["frames"] == 96
+    state = torch.load(tmp_path / "checkpoint.pt", weights_only=False)
+    assert state["coordinator"]["strategy.matrices"].shape[0] == 3
+    steps = [s["step"] for s in state["optimizer"]["state"].values()]
+    assert steps and all(len(s) == 3 for s in steps)  # per-member Adam state
