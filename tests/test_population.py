@@ -407,3 +407,17 @@ def test_a_population_trains_with_a_ctde_critic_and_through_collection_workers(t
     assert state["coordinator"]["strategy.matrices"].shape[0] == 3
     steps = [s["step"] for s in state["optimizer"]["state"].values()]
     assert steps and all(len(s) == 3 for s in steps)  # per-member Adam state
+
+
+def test_goal_env_builds_a_population_stack_for_python_users():
+    from torchrl.envs.utils import check_env_specs
+
+    from torchrl_decimsap.envs import LandmarksEnv
+    from torchrl_decimsap.transforms import goal_env
+
+    env = goal_env(LandmarksEnv("landmarks3", num_envs=8, seed=0), "gcg", seed=0, population=5)
+    check_env_specs(env)
+    batch = env.rollout(300, break_when_any_done=False)
+    members = batch.get(keys.MEMBER)
+    assert members.max() < 5 and len(members.unique()) == 5 and env.transform[0].strategy.matrices.shape[0] == 5
+    env.transform[0].update(batch)

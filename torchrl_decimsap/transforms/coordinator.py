@@ -83,11 +83,18 @@ class GoalCoordinator(Transform):
 
     @classmethod
     def make(cls, strategy: str, goal_space: GoalSpace, n_agents: int, num_envs: int, sampler: str = "uniform",
-             sampler_kwargs: dict | None = None, seed: int | None = None, **strategy_kwargs) -> "GoalCoordinator":
+             sampler_kwargs: dict | None = None, seed: int | None = None, population: int | None = None,
+             **strategy_kwargs) -> "GoalCoordinator":
         """A coordinator from registered names: strategy (``independent``, ``aligned``, ``centralized``,
-        ``both_goals``, ``gcg``) with its keyword arguments, and sampler (``uniform``, ``learning_progress``)."""
-        sampler_obj = make_sampler(sampler, n_agents, goal_space.n_goals, **(sampler_kwargs or {}))
-        return cls(make_strategy(strategy, goal_space, n_agents, **strategy_kwargs), sampler_obj, num_envs, seed)
+        ``both_goals``, ``gcg``) with its keyword arguments, and sampler (``uniform``, ``learning_progress``);
+        ``population``: that many members, a group drawn uniformly per episode (``None``: the agents)."""
+        rows = n_agents if population is None else population
+        sampler_obj = make_sampler(sampler, rows, goal_space.n_goals, **(sampler_kwargs or {}))
+        if population is not None:
+            strategy_kwargs["n_members"] = population
+        draw = None if population is None else MemberDraw(population, n_agents)
+        return cls(make_strategy(strategy, goal_space, n_agents, **strategy_kwargs), sampler_obj, num_envs, seed,
+                   draw)
 
     def set_seed(self, seed: int) -> None:
         """Restart the coordinator's generator (leaders, messages, the samplers' draws) from ``seed``."""
@@ -185,12 +192,14 @@ def goal_env(
     sampler: str = "uniform",
     sampler_kwargs: dict | None = None,
     seed: int | None = None,
+    population: int | None = None,
     **strategy_kwargs,
 ) -> TransformedEnv:
     """``env`` (a :class:`~torchrl_decimsap.envs.LandmarksEnv`) + a :class:`GoalCoordinator` + a
     :class:`GoalConditioning` sharing one goal space; ``transform[0]`` is the coordinator. ``seed`` is the root
     of the two transforms' separate random streams (:func:`~torchrl_decimsap.seeding.stream_seed`); the env's
-    spawns keep their own seed. ``env.set_seed(s)`` reseeds all three from ``s``
+    spawns keep their own seed. ``population``: a population of that many members (:mod:`~torchrl_decimsap.population`).
+    ``env.set_seed(s)`` reseeds all three from ``s``
     (:func:`~torchrl_decimsap.transforms.goal_conditioning.seed_stack`)."""
     base = env.base_env if isinstance(env, TransformedEnv) else env
     if isinstance(strategy, GoalCoordinator):
@@ -199,7 +208,7 @@ def goal_env(
         goal_space = GoalSpace(base.n_landmarks, beta=beta, goal_set=goal_set)
         coordinator = GoalCoordinator.make(strategy, goal_space, base.n_agents, base.num_envs, sampler=sampler,
                                            sampler_kwargs=sampler_kwargs, seed=stream(seed, "coordinator"),
-                                           **strategy_kwargs)
+                                           population=population, **strategy_kwargs)
     conditioning = GoalConditioning(coordinator.goal_space, observe_other_goals=coordinator.observe_other_goals,
                                     seed=stream(seed, "goals"))
     return TransformedEnv(env, Compose(coordinator, conditioning))
