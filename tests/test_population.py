@@ -421,3 +421,74 @@ def test_goal_env_builds_a_population_stack_for_python_users():
     members = batch.get(keys.MEMBER)
     assert members.max() < 5 and len(members.unique()) == 5 and env.transform[0].strategy.matrices.shape[0] == 5
     env.transform[0].update(batch)
+
+
+def test_member_adam_is_torch_adam_per_member_bit_for_bit():
+    """Each member's rows follow torch.optim.Adam on that member alone, bitwise, over steps where different
+    members play; a member that does not play keeps its rows, moments and step count."""
+    from torchrl_decimsap.learners.member_adam import MemberAdam
+
+    gen = torch.Generator().manual_seed(0)
+    stacked = torch.nn.Parameter(torch.randn(3, 4, 5, generator=gen))
+    alone = [torch.nn.Parameter(stacked.detach()[m].clone()) for m in range(3)]
+    ours = MemberAdam([stacked], 3, lr=0.01)
+    theirs = [torch.optim.Adam([a], lr=0.01) for a in alone]
+    for t in range(30):
+        played = torch.tensor([True, t % 2 == 0, t % 3 == 0])
+        grad = torch.randn(3, 4, 5, generator=gen)
+        stacked.grad = grad * played[:, None, None]
+        ours.step(played)
+        for m in range(3):
+            if played[m]:
+                alone[m].grad = grad[m].clone()
+                theirs[m].step()
+    for m in range(3):
+        assert torch.equal(stacked.detach()[m], alone[m].detach()), m
+    assert ours.state[stacked]["step"].tolist() == [30, 15, 10]
+
+
+def test_a_sampler_written_for_the_old_two_argument_update_still_works_without_a_population():
+    from torchrl_decimsap.coordination import make_strategy
+    from torchrl_decimsap.envs import LandmarksEnv
+    from torchrl_decimsap.samplers import UniformSampler
+    from torchrl_decimsap.transforms import goal_env
+
+    seen = []
+
+    class Old(UniformSampler):
+        def update(self, goal_index, reward):  # the signature before populations
+            seen.append(goal_index.shape[0])
+
+    space = GoalSpace(3)
+    coordinator = GoalCoordinator(make_strategy("independent", space, 2), Old(2, space.n_goals), 4, seed=0)
+    env = goal_env(LandmarksEnv("landmarks3", num_envs=4, max_steps=5, seed=0), coordinator)
+    coordinator.update(env.rollout(12, break_when_any_done=False))
+    assert seen and seen[0] > 0
+
+
+def test_a_coordinator_refuses_a_draw_without_a_population_strategy_and_the_reverse():
+    from torchrl_decimsap.coordination import make_strategy
+    from torchrl_decimsap.samplers import UniformSampler
+
+    space = GoalSpace(3)
+    with pytest.raises(ValueError, match="population needs both"):
+        GoalCoordinator(make_strategy("gcg", space, 2), UniformSampler(2, space.n_goals), 8, draw=MemberDraw(2, 2))
+    with pytest.raises(ValueError, match="population needs both"):
+        GoalCoordinator(make_strategy("gcg", space, 2, n_members=4), UniformSampler(4, space.n_goals), 8)
+
+
+def test_specialization_is_per_member_with_a_population_and_groups_share_the_authors_worlds():
+    cfg = compose_config(TINY + ["population=2", "eval_episodes=3"])
+    ev = build(cfg).evaluator  # groups (0, 1) and (1, 0)
+    owners = ev.groups[ev.world_group]  # [W, 2]: the member of each slot in each world
+    coop = ev.goal_space.goal_set_indices("cooperative")
+    landmark = torch.full(owners.shape, -1)
+    on_coop = torch.isin(ev.world_goal, coop).unsqueeze(-1).expand_as(owners)
+    landmark[on_coop] = torch.where(owners == 0, 0, 1)[on_coop]  # member 0 always ends on landmark 0, member 1 on 1
+    assert ev._specialization(landmark) == 1.0  # pooled per slot it would read 0.5
+    from torchrl_decimsap.training.authors_evaluation import authors_evaluator
+
+    authors = authors_evaluator(compose_config(TINY + ["population=4", "eval_episodes=10"]), ev.goal_space, False,
+                                ordered_groups(4, 2, 8, torch.Generator().manual_seed(0)))
+    counts = torch.bincount(authors.world_group, minlength=8)
+    assert counts.max() - counts.min() <= 1 and counts.sum() == ev.goal_space.n_goals * 10

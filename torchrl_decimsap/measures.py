@@ -68,6 +68,7 @@ def pair_alignment(goal_index: torch.Tensor, members: torch.Tensor, goal_space: 
                    n_members: int) -> dict[str, float]:
     """Per unordered pair of members ``"a-b"`` (a < b; every pair, NaN when it has no such episode): among the
     episodes ``[E, N]`` in which both played and one held a cooperative goal, the share with the same goal."""
+    goal_index, members = goal_index.cpu(), members.cpu()
     coop = goal_space.is_cooperative[goal_index]
     hits, counts = torch.zeros(n_members * n_members), torch.zeros(n_members * n_members)
     n = goal_index.shape[-1]

@@ -6,7 +6,7 @@ a member that played no step of a minibatch has a zero gradient, yet Adam's mome
 step count (hence the bias correction) would advance; and one clipping norm over all members would let one
 member's large gradient shrink everyone's step. :class:`MemberAdam` keeps Adam's state per member (moments per
 row, a step count per member), updates only the rows of the members it is told played, with
-``torch.optim.Adam``'s arithmetic for each row; :func:`clip_grad_norm_per_member` clips each member's gradient
+``torch.optim.Adam``'s arithmetic for each row (bitwise: ``tests/test_population.py``); :func:`clip_grad_norm_per_member` clips each member's gradient
 (actor and critic together) to its own norm, as ``torch.nn.utils.clip_grad_norm_`` clips one network's.
 """
 
@@ -45,18 +45,23 @@ class MemberAdam(torch.optim.Optimizer):
                     state["step"] = torch.zeros(self.n_members, dtype=torch.float32)
                     state["exp_avg"] = torch.zeros_like(p)
                     state["exp_avg_sq"] = torch.zeros_like(p)
-                index = rows.to(p.device)
                 state["step"][rows] += 1
-                step = state["step"][rows].to(p.device).view(-1, *[1] * (p.ndim - 1))
-                grad = p.grad.index_select(0, index)
-                exp_avg = state["exp_avg"].index_select(0, index).lerp_(grad, 1 - beta1)
-                exp_avg_sq = state["exp_avg_sq"].index_select(0, index).mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
-                state["exp_avg"].index_copy_(0, index, exp_avg)
-                state["exp_avg_sq"].index_copy_(0, index, exp_avg_sq)
-                bias_correction1 = 1 - beta1 ** step
-                bias_correction2 = 1 - beta2 ** step
-                denom = exp_avg_sq.sqrt() / bias_correction2.sqrt() + group["eps"]
-                p.index_add_(0, index, -group["lr"] / bias_correction1 * exp_avg / denom)
+                steps = state["step"][rows]
+                for count in steps.unique().tolist():  # members at the same step count share Adam's scalars
+                    index = rows[steps == count].to(p.device)
+                    self._adam_rows(p, state, index, count, group["lr"], beta1, beta2, group["eps"])
+
+    @staticmethod
+    def _adam_rows(p, state, index, step: float, lr: float, beta1: float, beta2: float, eps: float) -> None:
+        """``torch.optim.Adam``'s single-tensor update, op for op, on rows ``index`` of ``p`` (all at ``step``)."""
+        grad = p.grad.index_select(0, index)
+        exp_avg = state["exp_avg"].index_select(0, index).lerp_(grad, 1 - beta1)
+        exp_avg_sq = state["exp_avg_sq"].index_select(0, index).mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+        state["exp_avg"].index_copy_(0, index, exp_avg)
+        state["exp_avg_sq"].index_copy_(0, index, exp_avg_sq)
+        step_size = lr / (1 - beta1 ** step)
+        denom = (exp_avg_sq.sqrt() / (1 - beta2 ** step) ** 0.5).add_(eps)
+        p.index_copy_(0, index, p.index_select(0, index).addcdiv_(exp_avg, denom, value=-step_size))
 
 
 @torch.no_grad()

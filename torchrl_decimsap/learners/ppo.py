@@ -26,7 +26,10 @@
 - with a population (networks :class:`~.population_mlp.PopulationMLP`, one per member): advantages standardised
   per member (over the steps it played, whichever slot), Adam and gradient clipping per member
   (:mod:`.member_adam`), and at each minibatch only the members that played a live step of it are stepped, so a
-  member that played nothing keeps its weights and its optimiser state.
+  member that played nothing keeps its weights and its optimiser state. The loss stays TorchRL's mean over the
+  minibatch's live steps, so a member's gradient is its own steps' gradient scaled by the share of the minibatch
+  it played (the other members' data never enter it; their number of steps does), and an adaptive KL coefficient
+  stays shared.
 """
 
 from __future__ import annotations
@@ -83,9 +86,10 @@ def standardize_per_member(advantage: torch.Tensor, valid: torch.Tensor, member:
     a = advantage.reshape(-1)
     v = valid.reshape(-1).to(a.dtype)
     m = member.reshape(-1)
-    count = torch.zeros(n_members, dtype=a.dtype).index_add_(0, m, v).clamp(min=1)
-    mean = torch.zeros(n_members, dtype=a.dtype).index_add_(0, m, a * v) / count
-    var = torch.zeros(n_members, dtype=a.dtype).index_add_(0, m, (a - mean[m]).pow(2) * v) / count
+    zeros = lambda: torch.zeros(n_members, dtype=a.dtype, device=a.device)  # noqa: E731
+    count = zeros().index_add_(0, m, v).clamp(min=1)
+    mean = zeros().index_add_(0, m, a * v) / count
+    var = zeros().index_add_(0, m, (a - mean[m]).pow(2) * v) / count
     return ((a - mean[m]) / var[m].sqrt().clamp(min=1e-4) * v).reshape(shape)
 
 

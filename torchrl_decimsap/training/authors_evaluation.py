@@ -37,7 +37,8 @@ class AuthorsEvaluator(GoalEvaluator):
 
     Building it draws nothing from torch's generator (unlike the coordinated evaluator, whose draw at build time
     is part of every run's trajectory), so adding it to a run leaves the training unchanged. With a population
-    (``groups``) the ``episodes`` worlds of each goal take the groups in turn (the same budget as without one)."""
+    (``groups``) the worlds take the groups in turn, goal after goal (the same budget as without one; every group
+    gets ``G * episodes / K`` worlds, give or take one)."""
 
     GROUP_WORLDS = False
 

@@ -80,7 +80,7 @@ class GoalEvaluator:
 
     ``groups [K, N]`` (with a population of ``n_members``): the members playing the slots. With
     :attr:`GROUP_WORLDS` every group gets ``episodes`` worlds per goal (world order: goal, group, episode);
-    otherwise the ``episodes`` worlds of a goal take the groups in turn."""
+    otherwise the worlds (goal after goal) take the groups in turn."""
 
     GROUP_WORLDS = True
 
@@ -98,8 +98,8 @@ class GoalEvaluator:
         self.world_goal = goals[:, 0]
         if self.GROUP_WORLDS:
             self.world_group = torch.arange(K).repeat_interleave(episodes).repeat(G)
-        else:
-            self.world_group = (torch.arange(episodes) % K).repeat(G)
+        else:  # the groups in turn over all the worlds, so that every group gets its share of the goals' worlds
+            self.world_group = torch.arange(G * episodes) % K
         base = LandmarksEnv(layout, num_envs=G * W, n_agents=n_agents, max_steps=max_steps, device=device, seed=seed)
         self.env = TransformedEnv(base, GoalConditioning(goal_space, goals=goals.clone(),
                                                          observe_other_goals=observe_other_goals))
@@ -172,12 +172,16 @@ class CoordinatedEvaluator(GoalEvaluator):
         return out
 
     def _specialization(self, landmark: torch.Tensor) -> float:
+        """Mean over cooperative goals and agents (with a population: members, whichever slot they played) of
+        the share of the agent's successes that ended at its most frequent landmark."""
         gs = self.goal_space
         shares = []
         by_goal = self.per_goal(landmark)
+        owners = None if self.groups is None else self.per_goal(self.groups[self.world_group])  # [G, W, N]
+        learners = range(self.n_agents) if owners is None else owners.unique().tolist()
         for g in gs.goal_set_indices("cooperative").tolist():
-            for n in range(self.n_agents):
-                ended = by_goal[g, :, n]
+            for n in learners:
+                ended = by_goal[g, :, n] if owners is None else by_goal[g][owners[g] == n]
                 ended = ended[ended >= 0]
                 if ended.numel():
                     shares.append(float(torch.bincount(ended).max()) / ended.numel())

@@ -62,6 +62,10 @@ class GoalCoordinator(Transform):
                  draw: MemberDraw | None = None):
         super().__init__(in_keys=[], out_keys=[])
         members = strategy.n_agents if draw is None else draw.n_members
+        if getattr(strategy, "population", False) != (draw is not None):
+            raise ValueError("a population needs both a member draw and a strategy built for it (n_members=P); got "
+                             f"draw={'a MemberDraw' if draw is not None else None} and a strategy "
+                             f"{'with' if getattr(strategy, 'population', False) else 'without'} n_members")
         if draw is not None and (draw.n_slots != strategy.n_agents or strategy.n_members != members):
             raise ValueError(f"member draw of {draw.n_members} members into {draw.n_slots} slots, strategy for "
                              f"{strategy.n_members} members and {strategy.n_agents} slots")
@@ -159,9 +163,10 @@ class GoalCoordinator(Transform):
         its own outcomes (with a population: every member's from the episodes it played), then the strategy (with
         its own schedule). Returns the strategy's measures."""
         episodes = finished_episodes(batch)
-        if episodes.batch_size[0]:
-            self.sampler.update(episodes.get("goal_index"), episodes.get("episode_reward"),
-                                episodes.get("member") if self.draw is not None else None)
+        if episodes.batch_size[0] and self.draw is None:
+            self.sampler.update(episodes.get("goal_index"), episodes.get("episode_reward"))
+        elif episodes.batch_size[0]:
+            self.sampler.update(episodes.get("goal_index"), episodes.get("episode_reward"), episodes.get("member"))
         self.strategy.update(episodes, self._rng)
         return self.strategy.measures()
 
