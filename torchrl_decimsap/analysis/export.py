@@ -21,7 +21,8 @@ version :data:`VERSION`) holding
 - ``coevolution``: at the kept training rows, the trailing mean over 10 iterations of each ``train/goal/...`` key
   (the report's co-evolution figure), from every row;
 - ``snapshots``: the strategy's snapshots (gcg: matrices ``[agents, goals, messages]``) at the first, 25 %, 50 %,
-  75 % and last of those kept (``index`` among ``count``), with their ``iteration`` and ``frames``; null if none.
+  75 % and last of those kept (``index`` among ``count``), with their ``iteration`` and ``frames``; null if none;
+- ``cross_play``: a population run's ``cross_play.json`` (null cells on the diagonal); null without one.
 
 Tables of rows are column-wise (``{"columns": {key: [value per row]}}``, null where a row has no value or NaN);
 every float of the rows, aggregates, curves, summary and snapshots is rounded to 4 significant digits (the config
@@ -155,6 +156,7 @@ def export_record(run: Run, stride: int = STRIDE, name: str | None = None) -> di
         "aggregates": round_sig(aggregates(run)),
         "coevolution": {"window": SMOOTH, "columns": curves},
         "snapshots": matrices,
+        "cross_play": round_sig(run.cross_play),
     }
 
 
@@ -198,7 +200,16 @@ def load_export(path: str | Path) -> Run:
     return Run(Path(path), record["config"], rows, record.get("summary") or {},
                finished=record["status"]["finished"], provenance=record["provenance"]["starts"], source="export",
                name=record["name"], stride=record["train"]["stride"], aggregates=record.get("aggregates") or {},
-               smoothed=record["coevolution"]["columns"], matrices=matrices)
+               smoothed=record["coevolution"]["columns"], matrices=matrices,
+               cross_play=_nan_cells(record.get("cross_play")))
+
+
+def _nan_cells(table: dict | None) -> dict | None:
+    """A cross-play table read back: its null cells (the diagonal) as NaN, as in ``cross_play.json``."""
+    if table is None:
+        return None
+    return {k: [[float("nan") if v is None else v for v in row] for row in value]
+            if k in ("coordinated", "game") else value for k, value in table.items()}
 
 
 def _write(path: Path, data: bytes) -> None:

@@ -9,11 +9,16 @@ From an export the training rows are every 10th iteration, so a first reach is k
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
+
 import numpy as np
 
 from .runs import Run, _nan_stats, final
 
 ALIGNED = 0.9
+NAMING_GAME_EXPONENT = 1.5
+"""In the minimal naming game the time to consensus grows about as P^1.5 (Baronchelli et al. 2006)."""
 
 
 def first_frames(run: Run, key: str, threshold: float, window: int = 1) -> int | None:
@@ -56,4 +61,90 @@ def population_lines(groups: dict[str, list[Run]]) -> list[str]:
     return lines
 
 
-__all__ = ["first_frames", "population_lines"]
+def _with_population(groups: dict[str, list[Run]]) -> dict[str, list[Run]]:
+    return {m: rs for m, rs in groups.items() if rs[0].config.get("population") is not None}
+
+
+def cross_play_cells(table: dict, key: str) -> np.ndarray:
+    """The off-diagonal cells of one of a cross-play table's P x P panels (``coordinated`` or ``game``)."""
+    values = np.array(table[key], dtype=float)
+    return values[~np.eye(len(values), dtype=bool)]
+
+
+def cross_play_lines(groups: dict[str, list[Run]], figures: Path | None = None) -> list[str]:
+    """Markdown lines of the cross-play table (per method: mean +- std over seeds of each run's mean and worst
+    cell, for the coordinated evaluation and for the pair's own game) and, with ``figures``, one figure per run
+    (:func:`.plots.plot_cross_play`). Empty when no run has cross-play (written at the end of a population run)."""
+    methods = {m: [r for r in rs if r.cross_play is not None] for m, rs in _with_population(groups).items()}
+    methods = {m: rs for m, rs in methods.items() if rs}
+    if not methods:
+        return []
+    lines = ["", "Cross-play at the end of each run (`cross_play.json`): per ordered pair of members (the diagonal "
+             "aside), the coordinated evaluation (every goal, slot-0 member x slot-1 member) and the reward when the "
+             "pair's own game picks the goals (leader x follower); per method the mean +- std over seeds of each "
+             "run's mean and worst pair:", "",
+             "| method | members | seeds | coordinated: mean | coordinated: worst pair | own game: mean | "
+             "own game: worst pair |", "|---|---|---|---|---|---|---|"]
+    for m, rs in methods.items():
+        cells = []
+        for key in ("coordinated", "game"):
+            per_run = [cross_play_cells(r.cross_play, key) for r in rs]
+            for stat in (np.nanmean, np.nanmin):
+                mean, std = _nan_stats([float(stat(c)) if np.isfinite(c).any() else math.nan for c in per_run])
+                cells.append(f"{mean:.3f} +- {std:.3f}")
+        lines.append(f"| {m} | {rs[0].config['population']} | {len(rs)} | " + " | ".join(cells) + " |")
+    if figures is not None:
+        from .plots import plot_cross_play
+
+        lines.append("")
+        for rs in methods.values():
+            for r in rs:
+                slug = "".join(c if c.isalnum() else "_" for c in r.name).strip("_")
+                f = plot_cross_play(r.cross_play, Path(figures) / f"cross_play_{slug}.png",
+                                    f"{r.method}, seed {r.config.get('seed')} ({r.name})")
+                lines.append(f"![cross-play {r.name}]({Path(figures).name}/{f.name})")
+    return lines
+
+
+def growth_exponent(members: list[int], steps: list[float]) -> float:
+    """The least-squares slope of log(steps) on log(members): t ~ P^slope (NaN with fewer than 2 finite points)."""
+    points = [(math.log(p), math.log(t)) for p, t in zip(members, steps) if math.isfinite(t) and t > 0]
+    if len(points) < 2 or len({x for x, _ in points}) < 2:
+        return math.nan
+    x, y = np.array(points).T
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def lexicon_growth_lines(groups: dict[str, list[Run]]) -> list[str]:
+    """How the time to a shared lexicon grows with the population, against the naming game's P^1.5: per
+    population (finished gcg runs) the median over seeds of the env steps at which the lexicon is first fully shared (a
+    seed that never shares it counts as beyond its run), and the exponent of a fit t ~ P^k over the populations
+    whose median is reached. Empty with fewer than two populations."""
+    by_members: dict[int, list[Run]] = {}
+    for rs in _with_population(groups).values():
+        for r in rs:  # finished gcg runs only: an unfinished run's "never" is not beyond its budget
+            if r.finished and final(r, "gcg/shared_lexicon") == final(r, "gcg/shared_lexicon"):
+                by_members.setdefault(r.config["population"], []).append(r)
+    if len(by_members) < 2:
+        return []
+    members = sorted(by_members)
+    order = [(p, by_members[p]) for p in members]
+    lines = ["", "Time to a shared lexicon against the population (median over seeds of the env steps of the first "
+             "fully shared lexicon; never: beyond the run) and the exponent k of a least-squares fit t ~ P^k; the "
+             f"minimal naming game's time to consensus grows about as P^{NAMING_GAME_EXPONENT} (in games; here in "
+             "env steps, every member's games together):", "",
+             "| lexicon over | " + " | ".join(f"P = {p} ({len(by_members[p])} seeds)" for p in members) + " | exponent k |",
+             "|---|" + "---|" * (len(members) + 1)]
+    for label, key in (("all goals", "gcg/shared_lexicon"), ("cooperative goals", "gcg/shared_lexicon_cooperative")):
+        medians = []
+        for _, rs in order:
+            reached = [first_frames(r, key, 1.0) for r in rs]
+            medians.append(float(np.median([math.inf if v is None else v for v in reached])))
+        k = growth_exponent(members, medians)
+        cells = ["never" if not math.isfinite(t) else f"{t / 1e6:.1f} M" for t in medians]
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {'n/a' if k != k else f'{k:.2f}'} |")
+    return lines
+
+
+__all__ = ["NAMING_GAME_EXPONENT", "cross_play_cells", "cross_play_lines", "first_frames", "growth_exponent",
+           "lexicon_growth_lines", "population_lines"]

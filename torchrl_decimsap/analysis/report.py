@@ -31,7 +31,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .population_report import population_lines  # noqa: E402
+from .population_report import cross_play_lines, lexicon_growth_lines, population_lines  # noqa: E402
 from .runs import (FIELDS, FRACTIONS, UNFINISHED, Run, _get, _goal_names, _mean_last, _nan_stats,  # noqa: E402,F401
                    at_fraction, by_method, coevolution, coevolution_keys, final, load_runs,
                    parse_where, snapshot_at, snapshots)
@@ -309,7 +309,7 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
                   f"steps reached, not at the budget):", ""]
         lines += [f"- {r.name} ({r.method}, seed {r.config.get('seed')}): {r.frames:,} of {r.total_frames or 0:,} "
                   f"env steps" for r in unfinished]
-    lines += population_lines(groups)
+    lines += population_lines(groups) + lexicon_growth_lines(groups) + cross_play_lines(groups, figures)
     lines += ["", "Over time (mean over seeds; alignment averaged over the last 10 iterations before each point, "
               "evaluation the last one):", "", *over_time_table(groups)]
     curves = plot_method_curves(groups, figures / "curves.png")

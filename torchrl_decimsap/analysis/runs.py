@@ -92,6 +92,8 @@ class Run:
     mean over :data:`SMOOTH` iterations at each kept training row; None for a run directory (computed from rows)."""
     matrices: dict | None = None
     """An export's strategy snapshots at a few points (:func:`snapshots`); None for a run directory."""
+    cross_play: dict | None = None
+    """A population run's cross-play tables (``cross_play.json``, :mod:`..training.cross_play`); None without."""
 
     def __post_init__(self):
         self.name = self.name or Path(self.path).name
@@ -175,7 +177,9 @@ def load_run_dir(path: str | Path) -> Run:
     summary = json.loads((path / "summary.json").read_text()) if (path / "summary.json").exists() else None
     provenance = json.loads((path / "provenance.json").read_text()) if (path / "provenance.json").exists() else []
     rows = read_metrics(path)
-    return Run(path, config, rows, summary or {}, finished=_finished(config, summary, rows), provenance=provenance)
+    cross = json.loads((path / "cross_play.json").read_text()) if (path / "cross_play.json").exists() else None
+    return Run(path, config, rows, summary or {}, finished=_finished(config, summary, rows), provenance=provenance,
+               cross_play=cross)
 
 
 def run_dirs(root: str | Path) -> list[Path]:
