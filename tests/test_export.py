@@ -15,8 +15,8 @@ from test_runs import TINY, kill_at  # the tiny in-process runs (collector.worke
 
 from torchrl_decimsap.analysis import export, report
 from torchrl_decimsap.analysis.export import ExportRefused, export_runs, load_export, read_record, round_sig
-from torchrl_decimsap.analysis.runs import (_mean_last, at_fraction, by_method, final, load_run_dir, load_runs,
-                                            snapshots)
+from torchrl_decimsap.analysis.aggregates import _mean_last, at_fraction, final, snapshots
+from torchrl_decimsap.analysis.runs import by_method, load_run_dir, load_runs
 from torchrl_decimsap.hydra_config import compose_config
 from torchrl_decimsap.training import train
 from torchrl_decimsap.training.logging import read_metrics

@@ -17,7 +17,7 @@ version :data:`VERSION`) holding
 - ``eval``: EVERY evaluation row (``iteration``, ``frames``, ``wall_time_s`` and every ``eval/...`` key);
 - ``train``: every ``stride``-th training row (iteration 1, every iteration that is a multiple of ``stride``, and
   the last row) with every other key (``train/...``, ``ppo/...``, the strategy's, ``wall_time_s``);
-- ``aggregates``: what the report takes over training rows, computed from every row (:data:`.runs.AGGREGATES`);
+- ``aggregates``: what the report takes over training rows, computed from every row (:data:`.aggregates.AGGREGATES`);
 - ``coevolution``: at the kept training rows, the trailing mean over 10 iterations of each ``train/goal/...`` key
   (the report's co-evolution figure), from every row;
 - ``snapshots``: the strategy's snapshots (gcg: matrices ``[agents, goals, messages]``) at the first, 25 %, 50 %,
@@ -49,8 +49,8 @@ from pathlib import Path
 
 import torch
 
-from .runs import (SMOOTH, Run, aggregates, coevolution, coevolution_keys, load_run_dir, run_dirs,
-                   snapshots)
+from .aggregates import SMOOTH, aggregates, coevolution, coevolution_keys, snapshots
+from .runs import Run, load_run_dir, run_dirs
 
 FORMAT = "torchrl_decimsap/run-export"
 VERSION = 1

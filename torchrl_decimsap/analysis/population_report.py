@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .runs import Run, _nan_stats, final
+from .aggregates import _nan_stats, final
+from .runs import Run
 
 ALIGNED = 0.9
 NAMING_GAME_EXPONENT = 1.5

@@ -32,9 +32,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .population_report import cross_play_lines, lexicon_growth_lines, population_lines  # noqa: E402
-from .runs import (FIELDS, FRACTIONS, UNFINISHED, Run, _get, _goal_names, _mean_last, _nan_stats,  # noqa: E402,F401
-                   at_fraction, by_method, coevolution, coevolution_keys, final, load_runs,
-                   parse_where, snapshot_at, snapshots)
+from .aggregates import (FRACTIONS, _goal_names, _mean_last, _nan_stats, at_fraction, coevolution,  # noqa: E402,F401
+                         coevolution_keys, final, snapshot_at, snapshots)
+from .runs import FIELDS, UNFINISHED, Run, _get, by_method, load_runs, parse_where  # noqa: E402,F401
 from .paper import AUTHORS_KEY, first_reach, paper_cell, paper_reference, steps  # noqa: E402
 from .plots import plot_matrices  # noqa: E402
 from .statistics import interval_estimates  # noqa: E402
@@ -225,7 +225,7 @@ def plot_method_curves(groups: dict[str, list[Run]], path: Path, curves=CURVES, 
 
 def plot_coevolution(runs: list[Run], names: list[str], path: Path, title: str = "") -> Path | None:
     """Per cooperative goal (paper fig. 5): training alignment and mean agent reward on that goal over env steps,
-    averaged over ``runs`` (each run's trailing mean over 10 iterations, :func:`.runs.coevolution`)."""
+    averaged over ``runs`` (each run's trailing mean over 10 iterations, :func:`.aggregates.coevolution`)."""
     keys = set(coevolution_keys(runs[0]))
     goals = [n for n in names if f"train/goal/{n}/alignment" in keys]
     if not goals:
