@@ -285,3 +285,27 @@ def test_first_reach_compares_at_the_papers_four_digits():
     from torchrl_decimsap.analysis.paper import first_reach
 
     assert first_reach(_fake_run("a", {100: 0.91434, 200: 0.91436}, seed=0), 0.9144)[0] == 200
+
+
+def test_the_authors_measure_from_the_episode_counts_alone_by_hand():
+    """3 landmarks, beta 2 (constant 1.5): 10 counted episodes per individual goal (group reward 1 each when
+    solved) and 5 per cooperative goal (2 each) give (30 + 30) / 45 / 1.5 = 0.889 if every episode was solved; a
+    logged 0.8 then missed 0.089; with equal counts the value is 1."""
+    from torchrl_decimsap.analysis.authors_speed import authors_if_solved, authors_speed_lines
+    from torchrl_decimsap.goals import GoalSpace
+
+    names = GoalSpace(3).names
+    def run(counts, measure, seed):
+        row = {"iteration": 1, "frames": 100, "eval/reward_normalized_authors": measure,
+               **{f"eval/goal/{g}/authors_episodes": c for g, c in zip(names, counts)}}
+        config = {"seed": seed, "beta": 2.0, "env": {"layout": "landmarks3", "goal_set": "all", "n_agents": 2}}
+        return Run(f"r{seed}", config, [{"iteration": 0, "frames": 0}, row], {}, method="gcg")
+
+    slow = authors_if_solved(run([10, 10, 10, 5, 5, 5], 0.8, 0))
+    assert slow["if_solved"] == pytest.approx(60 / 45 / 1.5) and slow["cooperative_share"] == pytest.approx(1 / 3)
+    assert slow["individual"] == 10 and slow["cooperative"] == 5 and slow["measure"] == 0.8
+    assert authors_if_solved(run([7] * 6, 1.0, 1))["if_solved"] == pytest.approx(1.0)
+    row = authors_speed_lines({"gcg": [run([10, 10, 10, 5, 5, 5], 0.8, 0), run([7] * 6, 1.0, 1)]})[-1]
+    assert row == "| gcg | 2 | 0.900 +- 0.100 | 0.944 +- 0.056 | 0.044 +- 0.044 | 0.417 +- 0.083 | 8 +- 2 | 6 +- 1 |"
+    no_counts = Run("n", run([1] * 6, 1.0, 2).config, [{"iteration": 1, "frames": 1}], {}, method="x")
+    assert authors_if_solved(no_counts) is None and authors_speed_lines({"x": [no_counts]}) == []

@@ -31,6 +31,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .authors_speed import authors_speed_lines  # noqa: E402
 from .population_report import cross_play_lines, lexicon_growth_lines, population_lines  # noqa: E402
 from .aggregates import (FRACTIONS, _goal_names, _mean_last, _nan_stats, at_fraction, coevolution,  # noqa: E402,F401
                          coevolution_keys, final, snapshot_at, snapshots)
@@ -309,6 +310,7 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
                   f"steps reached, not at the budget):", ""]
         lines += [f"- {r.name} ({r.method}, seed {r.config.get('seed')}): {r.frames:,} of {r.total_frames or 0:,} "
                   f"env steps" for r in unfinished]
+    lines += authors_speed_lines(groups)
     lines += population_lines(groups) + lexicon_growth_lines(groups) + cross_play_lines(groups, figures)
     lines += ["", "Over time (mean over seeds; alignment averaged over the last 10 iterations before each point, "
               "evaluation the last one):", "", *over_time_table(groups)]
