@@ -134,7 +134,7 @@ def lexicon_growth_lines(groups: dict[str, list[Run]]) -> list[str]:
              "fully shared lexicon; never: beyond the run) and the exponent k of a least-squares fit t ~ P^k; the "
              f"minimal naming game's time to consensus grows about as P^{NAMING_GAME_EXPONENT} (in games; here in "
              "env steps, every member's games together):", "",
-             "| lexicon over | " + " | ".join(f"P = {p} ({len(by_members[p])} seeds)" for p in members) + " | exponent k |",
+             "| lexicon over | " + " | ".join(f"P = {p} ({len(by_members[p])} seed{'' if len(by_members[p]) == 1 else 's'})" for p in members) + " | exponent k |",
              "|---|" + "---|" * (len(members) + 1)]
     for label, key in (("all goals", "gcg/shared_lexicon"), ("cooperative goals", "gcg/shared_lexicon_cooperative")):
         medians = []
