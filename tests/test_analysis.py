@@ -307,5 +307,10 @@ def test_the_authors_measure_from_the_episode_counts_alone_by_hand():
     assert authors_if_solved(run([7] * 6, 1.0, 1))["if_solved"] == pytest.approx(1.0)
     row = authors_speed_lines({"gcg": [run([10, 10, 10, 5, 5, 5], 0.8, 0), run([7] * 6, 1.0, 1)]})[-1]
     assert row == "| gcg | 2 | 0.900 +- 0.100 | 0.944 +- 0.056 | 0.044 +- 0.044 | 0.417 +- 0.083 | 8 +- 2 | 6 +- 1 |"
+    later = run([10, 10, 10, 5, 5, 5], 0.8, 3)  # an earlier evaluation with other counts: the last one counts
+    later.rows.insert(1, {"iteration": 1, "frames": 50, "eval/reward_normalized_authors": 1.0,
+                          **{f"eval/goal/{g}/authors_episodes": 7 for g in names}})
+    last = authors_if_solved(later)
+    assert last["frames"] == 100 and last["measure"] == 0.8 and last["if_solved"] == pytest.approx(60 / 45 / 1.5)
     no_counts = Run("n", run([1] * 6, 1.0, 2).config, [{"iteration": 1, "frames": 1}], {}, method="x")
     assert authors_if_solved(no_counts) is None and authors_speed_lines({"x": [no_counts]}) == []
