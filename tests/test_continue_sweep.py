@@ -57,6 +57,10 @@ def test_an_export_of_another_config_refuses_before_anything_is_written(study, t
     with pytest.raises(RunRefused, match=r"0_gcg_s0.*beta: 2.0 -> 4.0"):
         cs.continue_sweep([*sweep_overrides(sweep_dir), "beta=4"], other)
     assert not sweep_dir.exists()
+    (other / export.ARCHIVES / "1_gcg_s1.tar.gz").unlink()  # an unfinished export with nothing to resume from
+    with pytest.raises(RunRefused, match="1_gcg_s1.*would replace that export"):
+        cs.continue_sweep(sweep_overrides(sweep_dir), other)
+    assert not sweep_dir.exists()
     with pytest.raises(RunRefused, match="run_dir"):
         cs.continue_sweep([*sweep_overrides(sweep_dir), f"run_dir={tmp_path}"], other)
     assert not sweep_dir.exists()

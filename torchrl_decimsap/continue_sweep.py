@@ -14,8 +14,9 @@ and run-directory names). For each job, every check made before anything is writ
 - ``resume``: ``<sweep dir>/<name>`` holds the unfinished run;
 - ``start``: nothing of the job exists anywhere.
 
-An export of the job's name whose config differs from the job's refuses the whole command (it is another
-study's run, or the overrides are not the study's). The remaining jobs then run one after the other, each as a
+An export of the job's name whose config differs from the job's (another study's run, or overrides that are
+not the study's), or an unfinished export with neither its run directory nor its archive (starting again would
+replace it), refuses the whole command. The remaining jobs then run one after the other, each as a
 single run ``python -m torchrl_decimsap.train <the job's overrides> run_dir=<sweep dir>/<name> [resume=true]`` in
 the ``--code`` checkout (a study keeps the commit it started at: a ``git worktree`` of that commit), which makes
 the same run as the sweep's own job. A run that fails stops the command. ``--export`` exports each run into
@@ -37,7 +38,7 @@ from hydra.core.global_hydra import GlobalHydra
 from hydra.types import RunMode
 from omegaconf import OmegaConf
 
-from .analysis.export import ARCHIVES, SUFFIX, export_runs, read_record
+from .analysis.export import ARCHIVES, SUFFIX, ExportRefused, export_runs, read_record
 from .hydra_callbacks import sweep_jobs
 from .hydra_config import CONF_DIR, to_train_config, typed
 from .training.run_dir import RunRefused, config_differences, run_state
@@ -98,6 +99,10 @@ def plan_jobs(overrides: list[str], exports: str | Path) -> list[Job]:
                 raise RunRefused(f"{export} finished at total_frames={status['total_frames']}, but the sweep asks "
                                  f"for {cfg.total_frames}: raising a finished run's budget needs its run directory "
                                  f"in the sweep folder (an export holds no checkpoint)")
+            if state == "empty" and not archive.exists():
+                raise RunRefused(f"{export} holds an unfinished run whose directory is neither in {run_dir.parent} "
+                                 f"nor archived in {archive.parent}: starting it again would replace that export; "
+                                 f"move the export away to start the job afresh")
         if state == "complete":
             jobs.append(Job(name, own, run_dir, "skip", f"complete in {run_dir}"))
         elif state == "unfinished":
@@ -137,7 +142,7 @@ def continue_sweep(overrides: list[str], exports: str | Path, code: str | Path |
             unpack(job, exports)
         print(f"run     {job.name}: {' '.join(job.command(python)[1:])}", flush=True)
         result = subprocess.run(job.command(python), cwd=cwd)
-        if export:
+        if export and run_state(job.run_dir) != "empty":
             export_runs([job.run_dir], exports, archive=True)
         if result.returncode != 0:
             raise RunRefused(f"job {job.name} ended with status {result.returncode}; the jobs after it were not run")
@@ -157,7 +162,7 @@ def main(argv: list[str] | None = None) -> None:
         parser.exit(2, f"error: --code {args.code} holds no torchrl_decimsap package (a checkout of this project)\n")
     try:
         continue_sweep(args.overrides, args.exports, args.code, args.export, args.dry_run)
-    except (RunRefused, ValueError) as error:
+    except (RunRefused, ExportRefused, ValueError) as error:
         parser.exit(1, f"error: {error}\n")
 
 
