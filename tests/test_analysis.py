@@ -131,7 +131,7 @@ def test_methods_are_named_by_any_key_that_differs():
 def test_curves_of_a_method_are_compared_at_the_same_env_steps():
     """Seeds read from a run directory (every row) and from an export (every 10th training row), or cut off at
     different points, are averaged at the env steps every seed logged; a missing value (None) is NaN there."""
-    from torchrl_decimsap.analysis.report import _aligned
+    from torchrl_decimsap.analysis.method_plots import _aligned
 
     every = {f: float(f) for f in range(1, 31)}
     tenth = {f: 2.0 * f for f in (1, 10, 20, 30)}
