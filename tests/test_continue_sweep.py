@@ -1,12 +1,15 @@
 """Continuing a sweep on "another machine" from its exports (torchrl_decimsap.continue_sweep): finished runs are
-not trained again, an archived unfinished run resumes from its checkpoint, a job that never ran starts, and an
-export of another config refuses the whole command before anything is written."""
+not trained again, an archived unfinished run resumes from its checkpoint, a job that never ran starts; the plan
+comes from the --code checkout's own composition; anything that could replace a better export or mix configs
+refuses the whole command before any job is unpacked or run."""
 
 import shutil
+from pathlib import Path
 
 import pytest
 from test_runs import TINY, kill_at
 
+import torchrl_decimsap
 from torchrl_decimsap import continue_sweep as cs
 from torchrl_decimsap.analysis import export
 from torchrl_decimsap.analysis.export import load_export, read_record
@@ -19,8 +22,8 @@ BUDGET = ["total_frames=320", "checkpoint_every=3", "coordinator=gcg"]  # 10 ite
 KILLED_AT = 8  # rows 1-7 written, checkpoint after iteration 6
 
 
-def sweep_overrides(sweep_dir):
-    return [*TINY, *BUDGET, "seed=0,1,2", f"hydra.sweep.dir={sweep_dir}"]
+def sweep_overrides(sweep_dir, *more):
+    return [*TINY, *BUDGET, "seed=0,1,2", f"hydra.sweep.dir={sweep_dir}", *more]
 
 
 @pytest.fixture(scope="module")
@@ -38,42 +41,99 @@ def study(tmp_path_factory):
     return first, exports
 
 
-def test_the_plan_skips_finished_unpacks_archived_and_starts_the_rest(study, tmp_path):
-    _, exports = study
+@pytest.fixture
+def composed_once(monkeypatch):
+    """Each distinct composition made once (a composition is a fresh Python process, about 5 s): for the tests
+    of the plan's refusals and of a failing job, not of the composition itself."""
+    real, memo = cs.compose_sweep, {}
+
+    def compose(overrides, code=None):
+        key = (tuple(overrides), code)
+        if key not in memo:
+            memo[key] = real(overrides, code)
+        return memo[key]
+
+    monkeypatch.setattr(cs, "compose_sweep", compose)
+
+
+@pytest.fixture
+def exports_copy(study, tmp_path):
+    shutil.copytree(study[1], tmp_path / "exports")
+    return tmp_path / "exports"
+
+
+def test_the_jobs_are_composed_by_the_code_checkout(study, tmp_path):
+    """Another commit's run-directory names and a relative sweep folder, both taken from --code, as `train -m`
+    run there would: nothing of the exports matches those names, so every job starts."""
+    code = tmp_path / "study_checkout"
+    shutil.copytree(Path(torchrl_decimsap.__file__).parent, code / "torchrl_decimsap",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    conf = code / "torchrl_decimsap" / "conf" / "config.yaml"
+    pattern = "${hydra.job.num}_${coordinator.strategy}_s${seed}"
+    assert pattern in conf.read_text()
+    conf.write_text(conf.read_text().replace(pattern, "job${hydra.job.num}-seed${seed}"))
+    jobs = cs.continue_sweep(sweep_overrides("multirun/moved"), study[1], code=code, dry_run=True)
+    assert [(j.run_dir, j.action) for j in jobs] == [
+        (code.resolve() / "multirun" / "moved" / f"job{s}-seed{s}", "start") for s in range(3)]
+
+
+def test_what_could_replace_an_export_or_mix_configs_refuses_before_any_job_runs(study, exports_copy, tmp_path,
+                                                                                  composed_once):
+    first, _ = study
     sweep_dir = tmp_path / "second_machine"
-    jobs = cs.continue_sweep(sweep_overrides(sweep_dir), exports, dry_run=True)
+
+    def refused(match, *more, exports=exports_copy):
+        with pytest.raises(RunRefused, match=match):
+            cs.continue_sweep(sweep_overrides(sweep_dir, *more), exports, python="false")
+        assert not (sweep_dir / "1_gcg_s1").exists()  # the archive was not unpacked
+
+    refused(r"0_gcg_s0.*beta: 2.0 -> 4.0", "beta=4")  # the exports are another config's
+    refused("run_dir", f"run_dir={tmp_path}")
+    # the last job's folder holds a run of another config: refused before job 1 is unpacked
+    other = sweep_dir / "2_gcg_s2"
+    train(compose_config([*TINY, *BUDGET, "seed=2", "beta=4", "total_frames=32", f"run_dir={other}"]))
+    refused(r"2_gcg_s2.*beta: 4.0 -> 2.0")
+    shutil.rmtree(other)
+    # a copy of seed 1 behind its export (3 of its 7 rows): resuming it would replace the better export
+    behind = sweep_dir / "1_gcg_s1"
+    shutil.copytree(first / "1_gcg_s1", behind)
+    metrics = behind / "metrics.jsonl"
+    metrics.write_text("".join(metrics.read_text().splitlines(keepends=True)[:3]))
+    with pytest.raises(RunRefused, match="behind its export"):
+        cs.continue_sweep(sweep_overrides(sweep_dir), exports_copy, python="false")
+    shutil.rmtree(behind)
+    # an unfinished export with nothing to resume from
+    (exports_copy / export.ARCHIVES / "1_gcg_s1.tar.gz").unlink()
+    refused("1_gcg_s1.*would replace that export")
+    assert not sweep_dir.exists() or not any(sweep_dir.iterdir())
+
+
+def test_the_plan_then_a_failing_job_stops_the_sweep_and_is_exported_as_it_stands(study, exports_copy, tmp_path,
+                                                                                    composed_once):
+    sweep_dir = tmp_path / "second_machine"
+    jobs = cs.continue_sweep(sweep_overrides(sweep_dir), exports_copy, dry_run=True)
     assert [(j.name, j.action) for j in jobs] == [("0_gcg_s0", "skip"), ("1_gcg_s1", "unpack"), ("2_gcg_s2", "start")]
     assert jobs[1].command()[-2:] == [f"run_dir={sweep_dir.resolve() / '1_gcg_s1'}", "resume=true"]
     assert "seed=2" in jobs[2].command() and "resume=true" not in jobs[2].command()
     assert not any(o.startswith("hydra.") for j in jobs for o in j.overrides)
     assert not sweep_dir.exists()  # a dry run writes nothing
+    before = read_record(exports_copy / "1_gcg_s1.run.json.gz")
+    with pytest.raises(RunRefused, match="1_gcg_s1 ended with status 1; the jobs after it were not run"):
+        cs.continue_sweep(sweep_overrides(sweep_dir), exports_copy, export=True, python="false")
+    assert (sweep_dir / "1_gcg_s1" / "checkpoint.pt").exists()  # unpacked, moved into place
+    assert not [p for p in sweep_dir.iterdir() if p.name.startswith(".")]  # no staging folder left
+    assert not (sweep_dir / "2_gcg_s2").exists()
+    after = read_record(exports_copy / "1_gcg_s1.run.json.gz")
+    assert after["source"] == str((sweep_dir / "1_gcg_s1").resolve())  # re-exported from where it was unpacked
+    assert {k: v for k, v in after.items() if k != "source"} == {k: v for k, v in before.items() if k != "source"}
 
 
-def test_an_export_of_another_config_refuses_before_anything_is_written(study, tmp_path):
-    _, exports = study
-    other = tmp_path / "exports"
-    shutil.copytree(exports, other)
-    sweep_dir = tmp_path / "second_machine"
-    with pytest.raises(RunRefused, match=r"0_gcg_s0.*beta: 2.0 -> 4.0"):
-        cs.continue_sweep([*sweep_overrides(sweep_dir), "beta=4"], other)
-    assert not sweep_dir.exists()
-    (other / export.ARCHIVES / "1_gcg_s1.tar.gz").unlink()  # an unfinished export with nothing to resume from
-    with pytest.raises(RunRefused, match="1_gcg_s1.*would replace that export"):
-        cs.continue_sweep(sweep_overrides(sweep_dir), other)
-    assert not sweep_dir.exists()
-    with pytest.raises(RunRefused, match="run_dir"):
-        cs.continue_sweep([*sweep_overrides(sweep_dir), f"run_dir={tmp_path}"], other)
-    assert not sweep_dir.exists()
-
-
-def test_the_sweep_continues_elsewhere_without_training_finished_runs_again(study, tmp_path, monkeypatch):
-    first, exports = study
-    exports_copy = tmp_path / "exports"
-    shutil.copytree(exports, exports_copy)
+def test_the_sweep_continues_elsewhere_without_training_finished_runs_again(study, exports_copy, tmp_path,
+                                                                          composed_once):
+    first, _ = study
     sweep_dir = tmp_path / "second_machine"
     killed = read_metrics(first / "1_gcg_s1")
     assert len(killed) == KILLED_AT - 1
-    monkeypatch.setenv("OMP_NUM_THREADS", "1")
     cs.main([*sweep_overrides(sweep_dir), "--exports", str(exports_copy), "--export"])
     assert not (sweep_dir / "0_gcg_s0").exists()  # finished on the first machine: not trained again
     resumed = read_metrics(sweep_dir / "1_gcg_s1")
@@ -85,6 +145,10 @@ def test_the_sweep_continues_elsewhere_without_training_finished_runs_again(stud
         run = load_export(exports_copy / f"{name}{export.SUFFIX}")
         assert run.finished and run.rows[-1]["frames"] == 320
     assert not (exports_copy / export.ARCHIVES / "1_gcg_s1.tar.gz").exists()  # superseded once finished
-    # run again: every job is now finished in the exports, nothing runs
+    # run again: every job is now finished, nothing runs (a run would fail: python="false")
     jobs = cs.continue_sweep(sweep_overrides(sweep_dir), exports_copy, python="false")
     assert [j.action for j in jobs] == ["skip"] * 3
+    # a complete local run whose export went missing is skipped, and exported again with --export
+    (exports_copy / "2_gcg_s2.run.json.gz").unlink()
+    jobs = cs.continue_sweep(sweep_overrides(sweep_dir), exports_copy, export=True, python="false")
+    assert jobs[2].action == "skip" and load_export(exports_copy / "2_gcg_s2.run.json.gz").finished
