@@ -1,0 +1,62 @@
+"""The report's pairwise orderings: an ordering only where the 95 % CIs of the IQM do not overlap, at enough seeds."""
+
+from pathlib import Path
+
+from torchrl_decimsap.analysis.orderings import ordering, ordering_lines
+from torchrl_decimsap.analysis.report import Run, method_table
+
+
+def _row(low, high, runs=3, authors=None, finished=True, paper=None):
+    """A method_table row by hand: our interval [low, high], the authors' ``(low, high, runs)`` or none."""
+    a_low, a_high, a_runs = authors or (float("nan"), float("nan"), 0)
+    return {"runs": runs, "iqm": (low + high) / 2, "iqm_low": low, "iqm_high": high, "authors_runs": a_runs,
+            "authors_iqm": (a_low + a_high) / 2, "authors_iqm_low": a_low, "authors_iqm_high": a_high,
+            "finished": finished, "paper": paper}
+
+
+def test_an_ordering_only_where_the_intervals_do_not_overlap():
+    low, high = _row(0.70, 0.80), _row(0.85, 0.95)
+    assert ordering("a", low, "b", high) == "**a < b**"
+    assert ordering("b", high, "a", low) == "**a < b**"  # the lower one is named first, whichever is given first
+    assert ordering("a", _row(0.70, 0.86), "b", high) == "not separated at 3 seeds"  # overlapping
+    assert ordering("a", _row(0.70, 0.85), "b", high) == "not separated at 3 seeds"  # touching is not separated
+    assert ordering("a", _row(0.70, 0.80, runs=5), "b", high) == "**a < b**"  # 5 against 3 seeds
+    assert ordering("a", _row(0.70, 0.80, runs=2), "b", high) == "n/a (2 / 3 seeds; 3 needed)"  # too few seeds
+    assert ordering("a", _row(0.70, 0.80, runs=2), "b", high, min_seeds=2) == "**a < b**"
+    # the authors' measure is judged on its own intervals and on the runs that logged it
+    a = _row(0.70, 0.80, authors=(0.90, 0.95, 3))
+    b = _row(0.85, 0.95, authors=(0.80, 0.85, 3))
+    assert ordering("a", a, "b", b) == "**a < b**" and ordering("a", a, "b", b, "authors") == "**b < a**"
+    assert ordering("a", a, "b", _row(0.85, 0.95, authors=(0.1, 0.2, 2)), "authors").startswith("n/a (3 / 2")
+    assert ordering("a", a, "b", _row(0.85, 0.95), "authors").startswith("n/a (3 / 0")  # never logged
+
+
+def test_separated_pairs_at_five_seeds():
+    """5 seeds apart: their verdict names both seed counts only when they differ."""
+    assert ordering("a", _row(0.1, 0.9, runs=5), "b", _row(0.5, 0.6, runs=5)) == "not separated at 5 seeds"
+    assert ordering("a", _row(0.1, 0.9, runs=5), "b", _row(0.5, 0.6, runs=4)) == "not separated at 5 / 4 seeds"
+
+
+def _run(name, finals, seed, strategy):
+    rows = [{"iteration": 1, "frames": 100, "train/alignment": 0.5, "eval/reward_normalized": finals}]
+    config = {"seed": seed, "total_frames": 100, "beta": 2.0, "coordinator": {"strategy": strategy},
+              "env": {"layout": "landmarks3", "goal_set": "all", "n_agents": 2}}
+    return Run(Path(name), config, rows, {"frames": 100, "wall_time_s": 1.0}, method=strategy, provenance=[])
+
+
+def test_the_report_lines_from_real_intervals():
+    """Through method_table's bootstrap: 3 seeds far apart are ordered, 3 seeds that interleave are not, and an
+    unfinished group takes no part."""
+    groups = {"low": [_run(f"l{s}", 0.30 + 0.01 * s, s, "independent") for s in range(3)],
+              "high": [_run(f"h{s}", 0.90 + 0.01 * s, s, "centralized") for s in range(3)],
+              "mixed": [_run(f"m{s}", v, s, "gcg") for s, v in enumerate((0.29, 0.95, 0.6))]}
+    table = method_table(groups, reps=200)
+    table["late"] = {**table["high"], "finished": False}
+    lines = ordering_lines(table)
+    body = {line.split(" | ")[0][2:]: line for line in lines if line.startswith("| ") and " vs " in line}
+    assert set(body) == {"low vs high", "low vs mixed", "high vs mixed"}  # the unfinished group is left out
+    assert "| **low < high** |" in body["low vs high"] and "paper" not in lines[3]
+    assert "| not separated at 3 seeds |" in body["low vs mixed"]
+    assert "| not separated at 3 seeds |" in body["high vs mixed"]
+    assert body["low vs high"].count("n/a (0 / 0 seeds; 3 needed)") == 1  # no authors' measure logged
+    assert ordering_lines({"low": table["low"], "late": table["late"]}) == []  # one finished method: no table

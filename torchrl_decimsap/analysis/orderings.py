@@ -1,0 +1,72 @@
+"""Which methods' final numbers are ordered, as far as the seeds go: the report's table of pairwise orderings.
+
+The project's rule for claims (README, "Results"): an ordering between two methods is stated only where their
+95 % stratified-bootstrap confidence intervals of the IQM (:mod:`.statistics`, Agarwal et al. 2021) do not
+overlap; otherwise the pair is "not separated at N seeds". :func:`ordering` applies the rule to two rows of
+:func:`.report.method_table`, in our measure (``eval/reward_normalized``) and in the authors' (SPEC 6,
+``eval/reward_normalized_authors``); :func:`ordering_lines` writes a row per pair of finished methods, beside
+the paper's means where it has a number for both (SPEC 8; the paper gives no intervals, so its column is its
+means only). Non-overlap of two separate intervals is a conservative test, and with 3 seeds a bootstrap interval
+is little more than the range of the values: a verdict needs :data:`MIN_SEEDS` seeds of each method.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+MIN_SEEDS = 3
+"""Seeds of each method below which no ordering is stated (a 1- or 2-seed interval is the values themselves)."""
+
+MEASURES = {"ours": "", "authors": "authors_"}
+"""A measure's prefix of the keys of a :func:`.report.method_table` row (``iqm_low``, ``authors_iqm_low``...)."""
+
+
+def ordering(a: str, row_a: dict, b: str, row_b: dict, measure: str = "ours", min_seeds: int = MIN_SEEDS) -> str:
+    """``a < b`` or ``b < a`` where the two 95 % CIs of the IQM do not overlap (touching intervals overlap),
+    else ``not separated at n_a / n_b seeds``; ``n/a`` where a method has fewer than ``min_seeds`` seeds with the
+    measure, or none."""
+    k = MEASURES[measure]
+    runs = lambda row: row["authors_runs"] if measure == "authors" else row["runs"]  # noqa: E731
+    n_a, n_b = runs(row_a), runs(row_b)
+    if min(n_a, n_b) < min_seeds:
+        return f"n/a ({n_a} / {n_b} seeds; {min_seeds} needed)"
+    low_a, high_a, low_b, high_b = (row_a[k + "iqm_low"], row_a[k + "iqm_high"], row_b[k + "iqm_low"],
+                                    row_b[k + "iqm_high"])
+    if high_a < low_b:
+        return f"**{a} < {b}**"
+    if high_b < low_a:
+        return f"**{b} < {a}**"
+    seeds = f"{n_a}" if n_a == n_b else f"{n_a} / {n_b}"
+    return f"not separated at {seeds} seeds"
+
+
+def _interval(row: dict, measure: str) -> str:
+    k = MEASURES[measure]
+    if row[k + "iqm"] != row[k + "iqm"]:
+        return "n/a"
+    return f"{row[k + 'iqm']:.3f} [{row[k + 'iqm_low']:.3f}, {row[k + 'iqm_high']:.3f}]"
+
+
+def ordering_lines(table: dict[str, dict], min_seeds: int = MIN_SEEDS) -> list[str]:
+    """Markdown: a row per pair of the finished methods of ``table`` (:func:`.report.method_table`; unfinished
+    groups are left out, their numbers are not at the budget), with each measure's verdict of :func:`ordering`
+    and the two intervals, and the paper's two means where it has both. Empty with fewer than two finished
+    methods."""
+    done = {m: row for m, row in table.items() if row["finished"]}
+    if len(done) < 2:
+        return []
+    paper = any(row["paper"] is not None for row in done.values())
+    lines = ["", f"Orderings of the final numbers (a pair is ordered, in bold, only where the 95 % CIs of the IQM do "
+             f"not overlap; at least {min_seeds} seeds of each method; unfinished runs left out):", "",
+             "| pair | ours | intervals (ours) | authors' measure | intervals (authors') |"
+             + (" paper's means (authors' measure) |" if paper else ""), "|---|---|---|---|---|" + ("---|" if paper else "")]
+    for a, b in combinations(done, 2):
+        ra, rb = done[a], done[b]
+        cells = [f"{a} vs {b}"]
+        for measure in MEASURES:
+            cells += [ordering(a, ra, b, rb, measure, min_seeds), f"{_interval(ra, measure)} / {_interval(rb, measure)}"]
+        if paper:
+            both = ra["paper"] is not None and rb["paper"] is not None
+            cells.append(f"{ra['paper'][0]:.3f} / {rb['paper'][0]:.3f}" if both else "n/a")
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
