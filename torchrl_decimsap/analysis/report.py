@@ -13,8 +13,8 @@ named by the config keys that differ between the runs found (seed aside; :mod:`.
 95 % stratified-bootstrap CI and mean +- std over seeds, the same for the final authors' measure, SPEC 6
 ``eval/reward_normalized_authors``, training alignment, specialization, env steps and wall time; where the paper
 has a number for the method, SPEC 8 and :mod:`.paper`, that number and the env steps at which each seed first
-reaches it), the pairs of methods whose intervals separate in either measure (:mod:`.orderings`), the code
-commits the runs were made with, the evaluation and training curves per method (and
+reaches it), the pairs of methods whose intervals separate in either measure (:mod:`.orderings`), a row per run
+(:mod:`.per_run`), the code commits the runs were made with, the evaluation and training curves per method (and
 those of the authors' measure), specialization per method, the co-evolution of alignment
 and reward per cooperative goal (gcg and independent), and the gcg matrices early / middle / end for every seed (``--matrix-seeds`` picks some). ``--where
 FIELD=VALUE`` keeps only the matching runs (e.g. one beta of a sweep over schedules and betas).
@@ -29,6 +29,7 @@ import numpy as np
 
 from .authors_speed import authors_speed_lines  # noqa: E402
 from .orderings import ordering_lines  # noqa: E402
+from .per_run import per_run_lines  # noqa: E402
 from .population_report import cross_play_lines, lexicon_growth_lines, population_lines  # noqa: E402
 from .aggregates import (FRACTIONS, _goal_names, _mean_last, _nan_stats, at_fraction, coevolution,  # noqa: E402,F401
                          coevolution_keys, final, snapshot_at, snapshots)
@@ -214,6 +215,7 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
                   f"steps reached, not at the budget):", ""]
         lines += [f"- {r.name} ({r.method}, seed {r.config.get('seed')}): {r.frames:,} of {r.total_frames or 0:,} "
                   f"env steps" for r in unfinished]
+    lines += per_run_lines(runs)
     lines += authors_speed_lines(groups)
     lines += population_lines(groups) + lexicon_growth_lines(groups) + cross_play_lines(groups, figures)
     lines += ["", "Over time (mean over seeds; alignment averaged over the last 10 iterations before each point, "

@@ -1,6 +1,9 @@
-"""The report's pairwise orderings: an ordering only where the 95 % CIs of the IQM do not overlap, at enough seeds."""
+"""The report's tables beside the method table: pairwise orderings (only where the 95 % CIs of the IQM do not
+overlap, at enough seeds) and a row per run."""
 
 from pathlib import Path
+
+import pytest
 
 from torchrl_decimsap.analysis.orderings import ordering, ordering_lines
 from torchrl_decimsap.analysis.report import Run, method_table
@@ -60,3 +63,34 @@ def test_the_report_lines_from_real_intervals():
     assert "| not separated at 3 seeds |" in body["high vs mixed"]
     assert body["low vs high"].count("n/a (0 / 0 seeds; 3 needed)") == 1  # no authors' measure logged
     assert ordering_lines({"low": table["low"], "late": table["late"]}) == []  # one finished method: no table
+
+
+def test_a_row_per_run_by_hand():
+    """The per-run table: final values, the first env steps of the paper's value (SPEC 8, 6 landmarks gcg 0.9144)
+    and of alignment >= 0.9 over 10 logged rows, an unfinished run marked, ordered by method then seed."""
+    from torchrl_decimsap.analysis.per_run import per_run_lines, run_row
+
+    def run(name, seed, alignments, authors, finished=True):
+        rows = [{"iteration": i, "frames": 100 * i, "train/alignment": a, "eval/reward_normalized": 0.5 + 0.01 * i,
+                 "gcg/agreement": 0.25} for i, a in enumerate(alignments, 1)]
+        for r in rows:
+            if r["frames"] in authors:
+                r["eval/reward_normalized_authors"] = authors[r["frames"]]
+        config = {"seed": seed, "total_frames": 100 * len(rows) + (0 if finished else 1), "beta": 2.0,
+                  "coordinator": {"strategy": "gcg"}, "env": {"layout": "landmarks6", "goal_set": "all", "n_agents": 2}}
+        return Run(Path(name), config, rows, {"frames": 100 * len(rows), "wall_time_s": 7.0} if finished else {},
+                   method="gcg", finished=finished, provenance=[])
+
+    # alignment: 0.5 for 10 rows, then 1.0: the 10-row mean reaches 0.9 at row 18 (8 of 10 at 1.0), not at row 11
+    s0 = run("s0", 0, [0.5] * 10 + [1.0] * 20, {1000: 0.90, 2000: 0.914, 3000: 0.95})
+    s1 = run("s1", 1, [0.5] * 12, {1200: 0.80}, finished=False)
+    row = run_row(s0)
+    assert row["eval"] == pytest.approx(0.80) and row["authors"] == pytest.approx(0.95)
+    assert row["first_reach"] == (3000, 0.95) and row["aligned_at"] == 1800
+    assert row["alignment"] == pytest.approx(1.0)  # the last 20 iterations
+    assert run_row(s1)["aligned_at"] is None and run_row(s1)["first_reach"] == (None, 0.80)
+    lines = per_run_lines([s1, s0])
+    assert lines[5].startswith("| s0 | gcg | 0 | 3,000 | 0.800 | 0.950 | 3,000 | 1.000 | 1,800 | 0.250 | 7 |")
+    assert lines[6].startswith("| s1 | gcg | 1 | 1,200 (**unfinished**) | 0.620 | 0.800 | not reached (max 0.800) "
+                               "| 0.500 | never | 0.250 |")
+    assert all(line.count("|") == lines[3].count("|") for line in lines[3:])
