@@ -111,6 +111,8 @@ def test_a_population_of_4_trains_with_every_coordinator(tmp_path, coordinator):
     assert (tmp_path / "cross_play.png").exists() and len(table["coordinated"]) == 4
     assert json.loads((tmp_path / "summary.json").read_text())["cross_play"]["game"].keys() == {"mean", "worst"}
     assert table["game_rows"] == ("leader" if coordinator == "gcg" else "slot 0 member")
+    roles = json.loads((tmp_path / "roles.json").read_text())  # the 3 cooperative goals of 3 landmarks
+    assert sorted(roles["goals"]) == ["011", "101", "110"] and len(roles["goals"]["110"]["success"]) == 4
     if coordinator == "gcg":
         snapshots = torch.load(tmp_path / "snapshots.pt", weights_only=False)["snapshots"]
         assert snapshots[-1].shape[0] == 4  # one matrix per member

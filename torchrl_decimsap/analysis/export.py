@@ -23,6 +23,8 @@ version :data:`VERSION`) holding
 - ``snapshots``: the strategy's snapshots (gcg: matrices ``[agents, goals, messages]``) at the first, 25 %, 50 %,
   75 % and last of those kept (``index`` among ``count``), with their ``iteration`` and ``frames``; null if none;
 - ``cross_play``: a population run's ``cross_play.json`` (null cells on the diagonal); null without one.
+- ``roles``: a population run's ``roles.json`` (who takes which landmark of each cooperative goal; null cells on
+  the diagonal); null without one (and absent from older exports).
 
 Tables of rows are column-wise (``{"columns": {key: [value per row]}}``, null where a row has no value or NaN);
 every float of the rows, aggregates, curves, summary and snapshots is rounded to 4 significant digits (the config
@@ -157,6 +159,7 @@ def export_record(run: Run, stride: int = STRIDE, name: str | None = None) -> di
         "coevolution": {"window": SMOOTH, "columns": curves},
         "snapshots": matrices,
         "cross_play": round_sig(run.cross_play),
+        "roles": round_sig(run.roles),
     }
 
 
@@ -201,7 +204,7 @@ def load_export(path: str | Path) -> Run:
                finished=record["status"]["finished"], provenance=record["provenance"]["starts"], source="export",
                name=record["name"], stride=record["train"]["stride"], aggregates=record.get("aggregates") or {},
                smoothed=record["coevolution"]["columns"], matrices=matrices,
-               cross_play=_nan_cells(record.get("cross_play")))
+               cross_play=_nan_cells(record.get("cross_play")), roles=_nan_roles(record.get("roles")))
 
 
 def _nan_cells(table: dict | None) -> dict | None:
@@ -210,6 +213,15 @@ def _nan_cells(table: dict | None) -> dict | None:
         return None
     return {k: [[float("nan") if v is None else v for v in row] for row in value]
             if k in ("coordinated", "game") else value for k, value in table.items()}
+
+
+def _nan_roles(table: dict | None) -> dict | None:
+    """A roles table read back: its null cells as NaN, as in ``roles.json``."""
+    if table is None:
+        return None
+    nan = lambda rows: [[float("nan") if v is None else v for v in row] for row in rows]  # noqa: E731
+    return {**table, "goals": {g: {k: nan(v) if k in ("success", "same_landmark", "preference") else v
+                                   for k, v in t.items()} for g, t in table["goals"].items()}}
 
 
 def _write(path: Path, data: bytes) -> None:

@@ -30,6 +30,7 @@ import numpy as np
 from .authors_speed import authors_speed_lines  # noqa: E402
 from .orderings import ordering_lines  # noqa: E402
 from .per_run import per_run_lines  # noqa: E402
+from .roles_report import role_lines  # noqa: E402
 from .population_report import cross_play_lines, lexicon_growth_lines, population_lines  # noqa: E402
 from .aggregates import (FRACTIONS, _goal_names, _mean_last, _nan_stats, at_fraction, coevolution,  # noqa: E402,F401
                          coevolution_keys, final, snapshot_at, snapshots)
@@ -218,6 +219,7 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
     lines += per_run_lines(runs)
     lines += authors_speed_lines(groups)
     lines += population_lines(groups) + lexicon_growth_lines(groups) + cross_play_lines(groups, figures)
+    lines += role_lines(groups)
     lines += ["", "Over time (mean over seeds; alignment averaged over the last 10 iterations before each point, "
               "evaluation the last one):", "", *over_time_table(groups)]
     curves = plot_method_curves(groups, figures / "curves.png")

@@ -91,6 +91,8 @@ class Run:
     """An export's strategy snapshots at a few points (:func:`snapshots`); None for a run directory."""
     cross_play: dict | None = None
     """A population run's cross-play tables (``cross_play.json``, :mod:`..training.cross_play`); None without."""
+    roles: dict | None = None
+    """A population run's roles in the cooperative goals (``roles.json``, :mod:`..training.roles`); None without."""
 
     def __post_init__(self):
         self.name = self.name or Path(self.path).name
@@ -175,8 +177,9 @@ def load_run_dir(path: str | Path) -> Run:
     provenance = json.loads((path / "provenance.json").read_text()) if (path / "provenance.json").exists() else []
     rows = read_metrics(path)
     cross = json.loads((path / "cross_play.json").read_text()) if (path / "cross_play.json").exists() else None
+    roles = json.loads((path / "roles.json").read_text()) if (path / "roles.json").exists() else None
     return Run(path, config, rows, summary or {}, finished=_finished(config, summary, rows), provenance=provenance,
-               cross_play=cross)
+               cross_play=cross, roles=roles)
 
 
 def run_dirs(root: str | Path) -> list[Path]:

@@ -12,7 +12,7 @@ Run directory: ``config.yaml`` (the composed config), ``provenance.json`` (code 
 ``metrics.jsonl``, ``checkpoint.pt``, ``snapshots.pt`` (strategies with a snapshot, e.g. gcg's matrices, at every
 evaluation), and at the end ``curves.png``, the strategy's figures (gcg: ``gcg_matrices.png``) and
 ``summary.json`` (with a population also ``cross_play.json`` and ``cross_play.png``,
-:mod:`.cross_play`). ``summary.json`` is written last: a directory
+:mod:`.cross_play`, and ``roles.json``, :mod:`.roles`). ``summary.json`` is written last: a directory
 without it is an unfinished run, which ``resume=true`` continues from its last checkpoint to the same total
 budget (:mod:`.run_dir` says what a start may do with a directory).
 
@@ -188,6 +188,9 @@ def finish(run_dir: Path, cfg: TrainConfig, c: Components, snapshots: dict) -> d
         from .cross_play import write_cross_play
 
         cross = write_cross_play(run_dir, cfg, c, title)
+        from .roles import write_roles
+
+        write_roles(run_dir, cfg, c)  # who takes which landmark of each cooperative goal
     evals = [r for r in rows if r.get("eval/reward_normalized") is not None]
     final = {k: v for k, v in (evals[-1] if evals else {}).items() if not k.startswith(("eval/goal/", "train/goal/"))}
     summary = {"run_dir": str(run_dir), "figure": str(figure), "frames": rows[-1]["frames"] if rows else 0,

@@ -1,0 +1,96 @@
+"""Roles in the cooperative goals of a population (training/roles.py): who stands on which landmark, by hand."""
+
+import math
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchrl_decimsap import keys
+from torchrl_decimsap.analysis.roles_report import failing_cells, failing_pairs, fixed_role_cells, role_lines
+from torchrl_decimsap.training.roles import _play, main_landmarks, role_tables
+
+
+def test_the_landmark_an_agent_stood_on_most_among_its_goals():
+    goal = torch.tensor([[[1, 1, 0]] * 2] * 3, dtype=torch.bool)  # goal "110" for both agents of 3 worlds
+    steps_on = torch.tensor([[[5., 2., 0.], [1., 7., 9.]],     # agent 1 stood longest on landmark 2: not a goal one
+                             [[0., 0., 4.], [3., 3., 0.]],     # agent 0 on no goal landmark; agent 1: a tie
+                             [[0., 0., 0.], [0., 1., 0.]]])
+    assert main_landmarks(steps_on, goal).tolist() == [[0, 1], [-1, 0], [-1, 1]]
+
+
+def test_role_tables_by_hand():
+    """3 members; member 0 always takes landmark 0, members 1 and 2 always landmark 2 of goal "101"."""
+    members = torch.tensor([[0, 1], [0, 1], [1, 0], [1, 2], [1, 2], [2, 1], [0, 2]])
+    take = {0: 0, 1: 2, 2: 2}
+    landmark = members.clone().apply_(lambda m: take[m])
+    landmark[6, 1] = -1  # member 2 touched no goal landmark in the last episode
+    success = torch.tensor([True, True, True, False, False, False, False])
+    t = role_tables(members, landmark, success, [0, 2], 3)
+    s, same = torch.tensor(t["success"]), torch.tensor(t["same_landmark"])
+    assert s[0, 1] == 1.0 and s[1, 0] == 1.0 and s[1, 2] == 0.0 and s[2, 1] == 0.0 and s[0, 2] == 0.0
+    assert same[1, 2] == 1.0 and same[2, 1] == 1.0 and same[0, 1] == 0.0 and same[0, 2] == 0.0
+    assert math.isnan(s[2, 0]) and math.isnan(same[0, 0])  # no episode of that pair; the diagonal
+    pref = torch.tensor(t["preference"])
+    assert pref[0].tolist() == [1.0, 0.0] and pref[1].tolist() == [0.0, 1.0]
+    assert pref[2].tolist() == pytest.approx([0.0, 0.75])  # 4 episodes, one on neither landmark
+    assert failing_pairs({"goals": {"101": t}}) == [("101", 0, 2, 0.0, 0.0), ("101", 1, 2, 0.0, 1.0),
+                                                    ("101", 2, 1, 0.0, 1.0)]
+
+
+class _ScriptedEnv:
+    """2 worlds, 2 agents, 3 landmarks: world 0 ends at step 2 (a success), world 1 never; touches scripted."""
+
+    batch_size = torch.Size([2])
+
+    def __init__(self):
+        self.t = 0
+        self.touches = [  # [worlds, agents, landmarks] per step
+            [[[1, 0, 0], [0, 1, 0]], [[1, 0, 0], [1, 0, 0]]],
+            [[[1, 0, 0], [0, 1, 0]], [[0, 1, 0], [1, 0, 0]]],
+            *[[[[0, 1, 0], [1, 0, 0]], [[0, 1, 0], [0, 1, 0]]]] * 3,  # world 0 is done: these must not count
+            [[[0, 1, 0], [1, 0, 0]], [[0, 1, 0], [0, 1, 0]]]]
+
+    def reset(self):
+        self.t = 0
+        return TensorDict({}, batch_size=[2])
+
+    def step(self, td):
+        touches = torch.tensor(self.touches[self.t], dtype=torch.bool)
+        self.t += 1
+        done = torch.tensor([[self.t >= 2], [False]])
+        nxt = TensorDict({keys.TOUCHES: touches, keys.DONE: done,
+                          keys.AGENT_TERMINATED: torch.tensor([[[self.t >= 2], [self.t >= 2]], [[False], [False]]])},
+                         batch_size=[2])
+        return td.set("next", nxt)
+
+
+def test_steps_on_landmarks_count_until_each_world_is_done():
+    goal = torch.tensor([[[1, 1, 0]] * 2] * 2, dtype=torch.bool)
+    landmark, success = _play(_ScriptedEnv(), lambda td: td, 6, goal)
+    # world 0: agent 0 on landmark 0 for its 2 steps (not the 4 on landmark 1 after it ended), agent 1 on landmark 1
+    # world 1 (6 steps): agent 0 on landmark 0 once, landmark 1 five times; agent 1 on landmark 0 twice, 1 four times
+    assert landmark.tolist() == [[0, 1], [1, 1]] and success.tolist() == [True, False]
+
+
+def test_the_reports_roles_table_names_the_failing_pairs():
+    from pathlib import Path
+
+    from torchrl_decimsap.analysis.report import Run
+
+    nan = float("nan")
+    table = {"members": 2, "episodes_per_pair": 10, "goals": {
+        "110": {"landmarks": [0, 1], "success": [[nan, 0.1], [0.9, nan]], "same_landmark": [[nan, 0.8], [0.0, nan]],
+                "preference": [[1.0, 0.0], [0.5, 0.5]]},
+        "011": {"landmarks": [1, 2], "success": [[nan, 1.0], [1.0, nan]], "same_landmark": [[nan, 0.0], [0.0, nan]],
+                "preference": [[1.0, 0.0], [0.0, 1.0]]}}}
+    run = Run(Path("r0"), {"seed": 3, "population": 2}, [], {}, method="population=2", roles=table)
+    lines = role_lines({"population=2": [run], "none": [Run(Path("r1"), {"seed": 0}, [], {}, method="none")]})
+    # goal 110: the pair fails in one slot order; both members end on landmark 0 in >= 0.8 of their episodes? member
+    # 1 does not (0.5): failing, no fixed role. Goal 011: both hold a fixed role, on different landmarks.
+    assert lines[-1] == "| r0 | population=2 | 3 | 2 | 1 | 0 | 0 | 110: 0-1 |"
+    table["goals"]["110"]["preference"][1] = [0.85, 0.1]
+    assert role_lines({"population=2": [run]})[-1] == "| r0 | population=2 | 3 | 2 | 1 | 1 | 1 | 110: 0-1 |"
+    table["goals"]["011"]["preference"][1] = [0.9, 0.1]  # now also the same fixed role in 011, which succeeds
+    assert fixed_role_cells(table) == {("110", 0, 1), ("011", 0, 1)} and failing_cells(table) == {("110", 0, 1)}
+    assert role_lines({"none": [Run(Path("r1"), {"seed": 0}, [], {}, method="none")]}) == []

@@ -1,0 +1,64 @@
+"""The report's section on roles (issue 13): in a population, which pairs of members fail a cooperative goal
+although it is handed to both, and whether the two hold the same fixed role in it (``roles.json``,
+:mod:`..training.roles`: per cooperative goal and ordered pair the success, and per member the share of its
+episodes, with any partner, in which it stood mostly on each of the goal's two landmarks)."""
+
+from __future__ import annotations
+
+from .runs import Run
+
+FAILING = 0.5
+"""A pair fails a goal when fewer than this share of its episodes reach it (in either slot order)."""
+
+FIXED = 0.8
+"""A member holds a fixed role in a goal when at least this share of its episodes end on one of its landmarks."""
+
+
+def failing_pairs(table: dict, below: float = FAILING) -> list[tuple[str, int, int, float, float]]:
+    """``(goal, slot-0 member, slot-1 member, success, same landmark)`` of each ordered pair whose success on a
+    cooperative goal is below ``below``, by goal then pair."""
+    out = []
+    for name, t in table["goals"].items():
+        for a, row in enumerate(t["success"]):
+            for b, s in enumerate(row):
+                if a != b and s == s and s < below:
+                    out.append((name, a, b, s, t["same_landmark"][a][b]))
+    return out
+
+
+def failing_cells(table: dict, below: float = FAILING) -> set[tuple[str, int, int]]:
+    """``(goal, a, b)`` with ``a < b`` for each pair of members that fails the goal in either slot order."""
+    return {(g, min(a, b), max(a, b)) for g, a, b, _, _ in failing_pairs(table, below)}
+
+
+def fixed_role_cells(table: dict, fixed: float = FIXED) -> set[tuple[str, int, int]]:
+    """``(goal, a, b)`` with ``a < b`` for each pair of members that both hold the same fixed role in the goal
+    (each at least ``fixed`` of its episodes on the same one of the goal's landmarks)."""
+    out = set()
+    for name, t in table["goals"].items():
+        pref = t["preference"]
+        for a in range(len(pref)):
+            for b in range(a + 1, len(pref)):
+                if any(pref[a][j] >= fixed and pref[b][j] >= fixed for j in range(len(pref[a]))):
+                    out.add((name, a, b))
+    return out
+
+
+def role_lines(groups: dict[str, list[Run]]) -> list[str]:
+    """Markdown: a row per run with ``roles.json`` (empty when none has it)."""
+    runs = [r for rs in groups.values() for r in rs if r.roles is not None]
+    if not runs:
+        return []
+    lines = ["", f"Roles in the cooperative goals (`roles.json`, `python -m torchrl_decimsap.training.roles <run>`): "
+             f"each cooperative goal handed to both agents, per pair of members; a pair fails a goal below {FAILING} "
+             f"success in either slot order; a member holds a fixed role when at least {FIXED} of its episodes, "
+             "with any partner, end on the same one of the goal's landmarks:", "",
+             "| run | method | seed | (pair, goal) cells | failing | same fixed role | failing and same fixed role | "
+             "failing cells (goal: members) |", "|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        P, goals = r.roles["members"], r.roles["goals"]
+        fails, fixed = failing_cells(r.roles), fixed_role_cells(r.roles)
+        cells = "; ".join(f"{g}: {a}-{b}" for g, a, b in sorted(fails)) or "none"
+        lines.append(f"| {r.name} | {r.method} | {r.config.get('seed')} | {P * (P - 1) // 2 * len(goals)} | "
+                     f"{len(fails)} | {len(fixed)} | {len(fails & fixed)} | {cells} |")
+    return lines
