@@ -94,3 +94,32 @@ def test_a_row_per_run_by_hand():
     assert lines[6].startswith("| s1 | gcg | 1 | 1,200 (**unfinished**) | 0.620 | 0.800 | not reached (max 0.800) "
                                "| 0.500 | never | 0.250 |")
     assert all(line.count("|") == lines[3].count("|") for line in lines[3:])
+
+
+def test_orderings_over_the_budget_behind_early_then_caught_up():
+    """'slow' is below 'fast' up to half of the budget and equal at the end: ordered at 10-50 %, not at 100 %."""
+    from torchrl_decimsap.analysis.orderings import over_time_lines, short_names
+
+    def run(name, seed, strategy, values):  # an evaluation at 100, 200, ..., 1000 env steps
+        rows = [{"iteration": i, "frames": 100 * i, "train/alignment": 0.5, "eval/reward_normalized": v}
+                for i, v in enumerate(values, 1)]
+        config = {"seed": seed, "total_frames": 1000, "beta": 2.0, "coordinator": {"strategy": strategy},
+                  "env": {"layout": "landmarks3", "goal_set": "all", "n_agents": 2}}
+        return Run(Path(name), config, rows, {"frames": 1000, "wall_time_s": 1.0}, method=strategy, provenance=[])
+
+    fast = [run(f"f{s}", s, "centralized", [0.9 + 0.01 * s] * 10) for s in range(3)]
+    slow = [run(f"s{s}", s, "gcg", [0.2 + 0.01 * s] * 5 + [0.9 + 0.01 * s] * 5) for s in range(3)]
+    lines = over_time_lines({"coordinator=centralized": fast, "coordinator=gcg": slow}, reps=200)
+    row = lines[-1].split(" | ")
+    assert row[0] == "| centralized vs gcg"
+    assert row[1:4] == ["**gcg < centralized**"] * 3  # ours at 10 %, 25 %, 50 %
+    assert row[4] == "not separated at 3 seeds"  # ours at 100 %
+    assert row[5:] == ["n/a (0 / 0 seeds; 3 needed)"] * 3 + ["n/a (0 / 0 seeds; 3 needed) |"]  # no authors' measure
+    unfinished = [run("u", 0, "gcg", [0.5] * 3)]
+    unfinished[0].finished = False
+    assert over_time_lines({"a": fast, "b (unfinished)": unfinished}) == []
+    assert short_names(["coordinator=gcg", "coordinator=independent"]) == {"coordinator=gcg": "gcg",
+                                                                          "coordinator=independent": "independent"}
+    assert short_names(["beta=2.0, coordinator=gcg", "beta=4.0, coordinator=gcg"])["beta=2.0, coordinator=gcg"] \
+        == "beta=2.0, coordinator=gcg"  # several keys: as they are
+    assert short_names(["population=2", "population=4"])["population=2"] == "population=2"

@@ -8,11 +8,19 @@ overlap; otherwise the pair is "not separated at N seeds". :func:`ordering` appl
 the paper's means where it has a number for both (SPEC 8; the paper gives no intervals, so its column is its
 means only). Non-overlap of two separate intervals is a conservative test, and with 3 seeds a bootstrap interval
 is little more than the range of the values: a verdict needs :data:`MIN_SEEDS` seeds of each method.
+:func:`over_time_lines` gives the same verdicts at fractions of the budget (the paper's "behind early, then
+catching up" is a claim about them), from each run's last evaluation up to that point.
 """
 
 from __future__ import annotations
 
 from itertools import combinations
+
+import numpy as np
+
+from .aggregates import at_fraction
+from .paper import AUTHORS_KEY
+from .statistics import interval_estimates
 
 MIN_SEEDS = 3
 """Seeds of each method below which no ordering is stated (a 1- or 2-seed interval is the values themselves)."""
@@ -40,6 +48,15 @@ def ordering(a: str, row_a: dict, b: str, row_b: dict, measure: str = "ours", mi
     return f"not separated at {seeds} seeds"
 
 
+def short_names(methods) -> dict[str, str]:
+    """``coordinator=gcg`` -> ``gcg`` when every method is named by ``coordinator=`` alone (the strategies'
+    names say what they are; ``population=4`` stays as it is), else the names as they are."""
+    methods = list(methods)
+    if all(m.startswith("coordinator=") and " " not in m and "," not in m for m in methods):
+        return {m: m.split("=", 1)[1] for m in methods}
+    return {m: m for m in methods}
+
+
 def _interval(row: dict, measure: str) -> str:
     k = MEASURES[measure]
     if row[k + "iqm"] != row[k + "iqm"]:
@@ -56,17 +73,56 @@ def ordering_lines(table: dict[str, dict], min_seeds: int = MIN_SEEDS) -> list[s
     if len(done) < 2:
         return []
     paper = any(row["paper"] is not None for row in done.values())
+    name = short_names(done)
     lines = ["", f"Orderings of the final numbers (a pair is ordered, in bold, only where the 95 % CIs of the IQM do "
              f"not overlap; at least {min_seeds} seeds of each method; unfinished runs left out):", "",
              "| pair | ours | intervals (ours) | authors' measure | intervals (authors') |"
              + (" paper's means (authors' measure) |" if paper else ""), "|---|---|---|---|---|" + ("---|" if paper else "")]
     for a, b in combinations(done, 2):
         ra, rb = done[a], done[b]
-        cells = [f"{a} vs {b}"]
+        cells = [f"{name[a]} vs {name[b]}"]
         for measure in MEASURES:
-            cells += [ordering(a, ra, b, rb, measure, min_seeds), f"{_interval(ra, measure)} / {_interval(rb, measure)}"]
+            cells += [ordering(name[a], ra, name[b], rb, measure, min_seeds),
+                      f"{_interval(ra, measure)} / {_interval(rb, measure)}"]
         if paper:
             both = ra["paper"] is not None and rb["paper"] is not None
             cells.append(f"{ra['paper'][0]:.3f} / {rb['paper'][0]:.3f}" if both else "n/a")
         lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+FRACTIONS = (0.1, 0.25, 0.5, 1.0)
+"""Where :func:`over_time_lines` compares: fractions of each run's env steps."""
+
+
+def _rows_at(groups: dict, fraction: float, reps: int) -> dict[str, dict]:
+    """Per group: the intervals of each measure's last value up to ``fraction`` of each run's env steps, as
+    :func:`ordering` reads them (``runs``, ``iqm_low``... and ``authors_*``)."""
+    out = {m: {} for m in groups}
+    for prefix, key in (("", "eval/reward_normalized"), ("authors_", AUTHORS_KEY)):
+        values = {m: np.array([v for v in (at_fraction(r, key, fraction, 1) for r in rs) if v == v])
+                  for m, rs in groups.items()}
+        stats = interval_estimates({m: v for m, v in values.items() if v.size}, reps=reps)
+        for m in groups:
+            row = stats.get(m, {"runs": 0, "iqm": float("nan"), "iqm_low": float("nan"), "iqm_high": float("nan")})
+            out[m].update({prefix + k: row[k] for k in ("runs", "iqm", "iqm_low", "iqm_high")})
+    return out
+
+
+def over_time_lines(groups: dict[str, list], fractions=FRACTIONS, reps: int = 2000,
+                    min_seeds: int = MIN_SEEDS) -> list[str]:
+    """Markdown: per pair of methods whose runs all finished, :func:`ordering`'s verdict in each measure at each
+    of ``fractions`` of the budget. Empty with fewer than two such methods."""
+    done = {m: rs for m, rs in groups.items() if all(r.finished for r in rs)}
+    if len(done) < 2:
+        return []
+    at = {f: _rows_at(done, f, reps) for f in fractions}
+    head = " | ".join(f"{label} {int(f * 100)} %" for label in ("ours", "authors'") for f in fractions)
+    lines = ["", "Orderings over the budget (the same rule, on each run's last evaluation up to 10 %, 25 %, 50 % and "
+             "100 % of its env steps):", "", f"| pair | {head} |", "|---|" + "---|" * (2 * len(fractions))]
+    name = short_names(done)
+    for a, b in combinations(done, 2):
+        cells = [ordering(name[a], at[f][a], name[b], at[f][b], measure, min_seeds) for measure in MEASURES
+                 for f in fractions]
+        lines.append(f"| {name[a]} vs {name[b]} | " + " | ".join(cells) + " |")
     return lines

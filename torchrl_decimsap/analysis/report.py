@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .authors_speed import authors_speed_lines  # noqa: E402
-from .orderings import ordering_lines  # noqa: E402
+from .orderings import ordering_lines, over_time_lines  # noqa: E402
 from .per_run import per_run_lines  # noqa: E402
 from .roles_report import role_lines  # noqa: E402
 from .population_report import cross_play_lines, lexicon_growth_lines, population_lines  # noqa: E402
@@ -197,7 +197,7 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
                   f"training curves hold every {exported[0].stride}th iteration, while the tables' training numbers "
                   f"were computed from every iteration at export; values to 4 significant digits.", ""]
     lines += table_lines(table)
-    lines += ordering_lines(table)
+    lines += ordering_lines(table) + over_time_lines(groups, reps=reps)
     paper = any(row["paper"] is not None for row in table.values())
     lines += ["", "Seeds finished per method: " + "; ".join(
         f"{m}: {sum(r.finished for r in runs if r.method == m)} of {sum(r.method == m for r in runs)}" for m in methods)
