@@ -314,3 +314,12 @@ def test_the_authors_measure_from_the_episode_counts_alone_by_hand():
     assert last["frames"] == 100 and last["measure"] == 0.8 and last["if_solved"] == pytest.approx(60 / 45 / 1.5)
     no_counts = Run("n", run([1] * 6, 1.0, 2).config, [{"iteration": 1, "frames": 1}], {}, method="x")
     assert authors_if_solved(no_counts) is None and authors_speed_lines({"x": [no_counts]}) == []
+
+
+def test_a_methods_interval_does_not_depend_on_the_methods_beside_it():
+    """The report's final table and its orderings over the budget estimate different sets of methods: the same
+    scores must give the same interval in both."""
+    a = np.array([0.1, 0.5, 0.6, 0.9, 0.95])
+    alone = interval_estimates({"a": a}, reps=300)["a"]
+    beside = interval_estimates({"z": np.array([0.2, 0.3, 0.9, 0.4]), "a": a}, reps=300)["a"]
+    assert (alone["iqm_low"], alone["iqm_high"]) == (beside["iqm_low"], beside["iqm_high"])

@@ -123,3 +123,11 @@ def test_orderings_over_the_budget_behind_early_then_caught_up():
     assert short_names(["beta=2.0, coordinator=gcg", "beta=4.0, coordinator=gcg"])["beta=2.0, coordinator=gcg"] \
         == "beta=2.0, coordinator=gcg"  # several keys: as they are
     assert short_names(["population=2", "population=4"])["population=2"] == "population=2"
+
+
+def test_a_missing_value_is_not_a_verdict_and_the_chance_of_separation():
+    from torchrl_decimsap.analysis.orderings import chance_of_separation
+
+    nan = float("nan")
+    assert ordering("a", _row(nan, nan), "b", _row(0.5, 0.6)) == "n/a (a run without the value)"
+    assert chance_of_separation(3) == pytest.approx(0.1) and chance_of_separation(5) == pytest.approx(2 / 252)

@@ -26,6 +26,8 @@ def test_role_tables_by_hand():
     landmark = members.clone().apply_(lambda m: take[m])
     landmark[6, 1] = -1  # member 2 touched no goal landmark in the last episode
     success = torch.tensor([True, True, True, False, False, False, False])
+    nowhere = role_tables(members[:1], torch.tensor([[-1, -1]]), success[:1], [0, 2], 3)
+    assert nowhere["same_landmark"][0][1] == 0.0  # two agents on no landmark did not take the same one
     t = role_tables(members, landmark, success, [0, 2], 3)
     s, same = torch.tensor(t["success"]), torch.tensor(t["same_landmark"])
     assert s[0, 1] == 1.0 and s[1, 0] == 1.0 and s[1, 2] == 0.0 and s[2, 1] == 0.0 and s[0, 2] == 0.0
@@ -88,9 +90,36 @@ def test_the_reports_roles_table_names_the_failing_pairs():
     lines = role_lines({"population=2": [run], "none": [Run(Path("r1"), {"seed": 0}, [], {}, method="none")]})
     # goal 110: the pair fails in one slot order; both members end on landmark 0 in >= 0.8 of their episodes? member
     # 1 does not (0.5): failing, no fixed role. Goal 011: both hold a fixed role, on different landmarks.
-    assert lines[-1] == "| r0 | population=2 | 3 | 2 | 1 | 0 | 0 | 110: 0-1 |"
+    assert lines[-1] == "| r0 | population=2 | 3 | 10 | 2 | 1 | 0 | 0 | 110: 0-1 |"
     table["goals"]["110"]["preference"][1] = [0.85, 0.1]
-    assert role_lines({"population=2": [run]})[-1] == "| r0 | population=2 | 3 | 2 | 1 | 1 | 1 | 110: 0-1 |"
+    assert role_lines({"population=2": [run]})[-1] == "| r0 | population=2 | 3 | 10 | 2 | 1 | 1 | 1 | 110: 0-1 |"
     table["goals"]["011"]["preference"][1] = [0.9, 0.1]  # now also the same fixed role in 011, which succeeds
     assert fixed_role_cells(table) == {("110", 0, 1), ("011", 0, 1)} and failing_cells(table) == {("110", 0, 1)}
     assert role_lines({"none": [Run(Path("r1"), {"seed": 0}, [], {}, method="none")]}) == []
+
+
+def test_roles_routes_each_worlds_members_to_its_landmarks(monkeypatch):
+    """With the episodes scripted by member (member 0 stands on the goal's first landmark, the others on its
+    second), each member's preference and each pair's same-landmark share must come out per member, whatever its
+    slot: a slot-order or world-order mix-up breaks it."""
+    import torchrl_decimsap.training.roles as roles_module
+    from torchrl_decimsap.hydra_config import compose_config
+    from torchrl_decimsap.training import build
+
+    def scripted(env, policy, max_steps, goal_hot):
+        members = env.transform[-1].members
+        first = goal_hot[0, 0].nonzero().flatten()
+        landmark = torch.where(members == 0, first[0], first[1])
+        return landmark, landmark[:, 0] != landmark[:, 1]
+
+    monkeypatch.setattr(roles_module, "_play", scripted)
+    tiny = ["env.num_envs=4", "env.max_steps=10", "model.hidden=8", "logger=none", "progress=false",
+            "collector.workers=0", "population=3", "coordinator=gcg"]
+    cfg = compose_config(tiny)
+    table = roles_module.roles(cfg, build(cfg), episodes=2)
+    assert sorted(table["goals"]) == ["011", "101", "110"] and table["episodes_per_pair"] == 2
+    for t in table["goals"].values():
+        assert t["preference"] == [[1.0, 0.0], [0.0, 1.0], [0.0, 1.0]]
+        same, success = torch.tensor(t["same_landmark"]), torch.tensor(t["success"])
+        assert same[1, 2] == same[2, 1] == 1.0 and same[0, 1] == same[2, 0] == 0.0
+        assert success[0, 2] == success[1, 0] == 1.0 and success[1, 2] == 0.0

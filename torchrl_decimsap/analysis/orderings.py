@@ -6,8 +6,11 @@ overlap; otherwise the pair is "not separated at N seeds". :func:`ordering` appl
 :func:`.report.method_table`, in our measure (``eval/reward_normalized``) and in the authors' (SPEC 6,
 ``eval/reward_normalized_authors``); :func:`ordering_lines` writes a row per pair of finished methods, beside
 the paper's means where it has a number for both (SPEC 8; the paper gives no intervals, so its column is its
-means only). Non-overlap of two separate intervals is a conservative test, and with 3 seeds a bootstrap interval
-is little more than the range of the values: a verdict needs :data:`MIN_SEEDS` seeds of each method.
+means only). A verdict needs :data:`MIN_SEEDS` seeds of each method. How strong it is depends on the seeds: at 3
+and 4 seeds the bootstrap interval of the IQM is the range of the values, so two methods are ordered when their
+seeds' ranges do not overlap, which two methods of one and the same distribution do with probability
+2 / C(2n, n): 0.10 at 3 + 3 seeds, 0.03 at 4 + 4, 0.008 at 5 + 5 (:func:`chance_of_separation`), with no
+correction over the pairs, the two measures and the fractions of the budget.
 :func:`over_time_lines` gives the same verdicts at fractions of the budget (the paper's "behind early, then
 catching up" is a claim about them), from each run's last evaluation up to that point.
 """
@@ -29,10 +32,18 @@ MEASURES = {"ours": "", "authors": "authors_"}
 """A measure's prefix of the keys of a :func:`.report.method_table` row (``iqm_low``, ``authors_iqm_low``...)."""
 
 
+def chance_of_separation(n: int) -> float:
+    """The probability that the values of two groups of ``n`` seeds from one continuous distribution have ranges
+    that do not overlap (every value of one below every value of the other): 2 / C(2n, n)."""
+    from math import comb
+
+    return 2 / comb(2 * n, n)
+
+
 def ordering(a: str, row_a: dict, b: str, row_b: dict, measure: str = "ours", min_seeds: int = MIN_SEEDS) -> str:
     """``a < b`` or ``b < a`` where the two 95 % CIs of the IQM do not overlap (touching intervals overlap),
     else ``not separated at n_a / n_b seeds``; ``n/a`` where a method has fewer than ``min_seeds`` seeds with the
-    measure, or none."""
+    measure, or an interval is missing (NaN: a run without the value)."""
     k = MEASURES[measure]
     runs = lambda row: row["authors_runs"] if measure == "authors" else row["runs"]  # noqa: E731
     n_a, n_b = runs(row_a), runs(row_b)
@@ -40,6 +51,8 @@ def ordering(a: str, row_a: dict, b: str, row_b: dict, measure: str = "ours", mi
         return f"n/a ({n_a} / {n_b} seeds; {min_seeds} needed)"
     low_a, high_a, low_b, high_b = (row_a[k + "iqm_low"], row_a[k + "iqm_high"], row_b[k + "iqm_low"],
                                     row_b[k + "iqm_high"])
+    if any(x != x for x in (low_a, high_a, low_b, high_b)):
+        return "n/a (a run without the value)"
     if high_a < low_b:
         return f"**{a} < {b}**"
     if high_b < low_a:
@@ -75,7 +88,10 @@ def ordering_lines(table: dict[str, dict], min_seeds: int = MIN_SEEDS) -> list[s
     paper = any(row["paper"] is not None for row in done.values())
     name = short_names(done)
     lines = ["", f"Orderings of the final numbers (a pair is ordered, in bold, only where the 95 % CIs of the IQM do "
-             f"not overlap; at least {min_seeds} seeds of each method; unfinished runs left out):", "",
+             f"not overlap; at least {min_seeds} seeds of each method; unfinished runs left out). At 3-4 seeds "
+             "these intervals are the ranges of the values: two methods of one distribution would be ordered with "
+             f"probability {chance_of_separation(3):.2f} at 3 + 3 seeds, {chance_of_separation(4):.2f} at 4 + 4, "
+             f"{chance_of_separation(5):.3f} at 5 + 5, with no correction over the pairs and measures:", "",
              "| pair | ours | intervals (ours) | authors' measure | intervals (authors') |"
              + (" paper's means (authors' measure) |" if paper else ""), "|---|---|---|---|---|" + ("---|" if paper else "")]
     for a, b in combinations(done, 2):
@@ -119,7 +135,8 @@ def over_time_lines(groups: dict[str, list], fractions=FRACTIONS, reps: int = 20
     at = {f: _rows_at(done, f, reps) for f in fractions}
     head = " | ".join(f"{label} {int(f * 100)} %" for label in ("ours", "authors'") for f in fractions)
     lines = ["", "Orderings over the budget (the same rule, on each run's last evaluation up to 10 %, 25 %, 50 % and "
-             "100 % of its env steps):", "", f"| pair | {head} |", "|---|" + "---|" * (2 * len(fractions))]
+             "100 % of its env steps; the authors' measure is logged at every 4th evaluation by default, so its value "
+             "at a fraction can be from somewhat earlier, and n/a there can mean not yet logged):", "", f"| pair | {head} |", "|---|" + "---|" * (2 * len(fractions))]
     name = short_names(done)
     for a, b in combinations(done, 2):
         cells = [ordering(name[a], at[f][a], name[b], at[f][b], measure, min_seeds) for measure in MEASURES

@@ -11,7 +11,8 @@ FAILING = 0.5
 """A pair fails a goal when fewer than this share of its episodes reach it (in either slot order)."""
 
 FIXED = 0.8
-"""A member holds a fixed role in a goal when at least this share of its episodes end on one of its landmarks."""
+"""A member holds a fixed role in a goal when, in at least this share of its episodes (with any partner, in either
+slot), the goal landmark it stood on longest is the same one."""
 
 
 def failing_pairs(table: dict, below: float = FAILING) -> list[tuple[str, int, int, float, float]]:
@@ -51,14 +52,17 @@ def role_lines(groups: dict[str, list[Run]]) -> list[str]:
         return []
     lines = ["", f"Roles in the cooperative goals (`roles.json`, `python -m torchrl_decimsap.training.roles <run>`): "
              f"each cooperative goal handed to both agents, per pair of members; a pair fails a goal below {FAILING} "
-             f"success in either slot order; a member holds a fixed role when at least {FIXED} of its episodes, "
-             "with any partner, end on the same one of the goal's landmarks:", "",
-             "| run | method | seed | (pair, goal) cells | failing | same fixed role | failing and same fixed role | "
-             "failing cells (goal: members) |", "|---|---|---|---|---|---|---|---|"]
+             f"success in either slot order; a member holds a fixed role when in at least {FIXED} of its episodes, "
+             "with any partner and in either slot, the goal landmark it stood on longest is the same one (a "
+             "property of the member, pooled over its partners: the table shows the two together, not that one "
+             "causes the other):", "",
+             "| run | method | seed | episodes per pair and goal | (pair, goal) cells | failing | same fixed role | "
+             "failing and same fixed role | failing cells (goal: members) |", "|---|---|---|---|---|---|---|---|---|"]
     for r in runs:
         P, goals = r.roles["members"], r.roles["goals"]
         fails, fixed = failing_cells(r.roles), fixed_role_cells(r.roles)
         cells = "; ".join(f"{g}: {a}-{b}" for g, a, b in sorted(fails)) or "none"
-        lines.append(f"| {r.name} | {r.method} | {r.config.get('seed')} | {P * (P - 1) // 2 * len(goals)} | "
+        lines.append(f"| {r.name} | {r.method} | {r.config.get('seed')} | {r.roles.get('episodes_per_pair')} | "
+                     f"{P * (P - 1) // 2 * len(goals)} | "
                      f"{len(fails)} | {len(fixed)} | {len(fails & fixed)} | {cells} |")
     return lines

@@ -19,14 +19,19 @@ def iqm(scores: np.ndarray) -> float:
 
 def interval_estimates(scores: dict[str, np.ndarray], reps: int = 2000, confidence: float = 0.95,
                        seed: int = 0) -> dict[str, dict[str, float]]:
-    """Per method: IQM with its stratified-bootstrap CI, and mean +- std (population std over runs)."""
+    """Per method: IQM with its stratified-bootstrap CI, and mean +- std (population std over runs). Each method's
+    bootstrap starts from ``seed`` on its own, so its interval depends on its scores alone, not on which other
+    methods are estimated beside it."""
     from rliable import library as rly
     from rliable import metrics
 
     prepared = {m: np.asarray(s, dtype=float).reshape(len(s), -1) for m, s in scores.items()}
-    np.random.seed(seed)  # rliable's bootstrap draws from numpy's global generator
-    point, ci = rly.get_interval_estimates(prepared, lambda x: np.array([metrics.aggregate_iqm(x)]),
-                                           reps=reps, confidence_interval_size=confidence)
+    point, ci = {}, {}
+    for m, s in prepared.items():
+        np.random.seed(seed)  # rliable's bootstrap draws from numpy's global generator
+        p, c = rly.get_interval_estimates({m: s}, lambda x: np.array([metrics.aggregate_iqm(x)]),
+                                          reps=reps, confidence_interval_size=confidence)
+        point[m], ci[m] = p[m], c[m]
     out = {}
     for m, s in prepared.items():
         flat = s.mean(-1)

@@ -44,8 +44,9 @@ ROLES = "roles.json"
 
 
 def main_landmarks(steps_on: torch.Tensor, goal_hot: torch.Tensor) -> torch.Tensor:
-    """``[B, N]``: per agent the goal landmark it stood on for the most steps (the lowest index on a tie), -1 when
-    it stood on none (``steps_on [B, N, L]``: steps on each landmark; ``goal_hot [B, N, L]``: the goal's)."""
+    """``[B, N]``: per agent the goal landmark it stood on for the most steps (on a tie the lower landmark index,
+    which leans the tables toward a goal's first landmark; ties are rare over an episode's steps), -1 when it stood
+    on none (``steps_on [B, N, L]``: steps on each landmark; ``goal_hot [B, N, L]``: the goal's)."""
     on_goal = torch.where(goal_hot.bool(), steps_on.float(), torch.zeros_like(steps_on, dtype=torch.float))
     return torch.where(on_goal.amax(-1) > 0, on_goal.argmax(-1), torch.full(on_goal.shape[:-1], -1))
 
@@ -80,7 +81,8 @@ def roles(cfg: TrainConfig, c: Components, episodes: int | None = None) -> dict:
     seed = stream_seed(cfg.seed, "evaluation")
     mode = ExplorationType.DETERMINISTIC if cfg.eval_deterministic else ExplorationType.RANDOM
     out = {"members": P, "episodes_per_pair": episodes, "goals": {}}
-    with torch.random.fork_rng(devices=[]), set_exploration_type(mode), torch.no_grad():
+    devices = [torch.device(cfg.device)] if torch.device(cfg.device).type == "cuda" else []
+    with torch.random.fork_rng(devices=devices), set_exploration_type(mode), torch.no_grad():
         torch.manual_seed(seed)
         for g in range(gs.n_goals):
             hot = gs.multi_hot(torch.tensor([g]))[0].bool()
