@@ -9,12 +9,16 @@ from torchrl_decimsap.analysis.orderings import ordering, ordering_lines
 from torchrl_decimsap.analysis.report import Run, method_table
 
 
-def _row(low, high, runs=3, authors=None, finished=True, paper=None):
-    """A method_table row by hand: our interval [low, high], the authors' ``(low, high, runs)`` or none."""
-    a_low, a_high, a_runs = authors or (float("nan"), float("nan"), 0)
-    return {"runs": runs, "iqm": (low + high) / 2, "iqm_low": low, "iqm_high": high, "authors_runs": a_runs,
-            "authors_iqm": (a_low + a_high) / 2, "authors_iqm_low": a_low, "authors_iqm_high": a_high,
-            "finished": finished, "paper": paper}
+def _row(low, high, runs=3, authors=None, finished=True, paper=None, alignment=None):
+    """A method_table row by hand: our interval [low, high], the authors' and the alignment's
+    ``(low, high, runs)`` or none."""
+    nan = (float("nan"), float("nan"), 0)
+    row = {"runs": runs, "iqm": (low + high) / 2, "iqm_low": low, "iqm_high": high, "finished": finished,
+           "paper": paper}
+    for prefix, (a_low, a_high, a_runs) in (("authors_", authors or nan), ("alignment_", alignment or nan)):
+        row.update({prefix + "runs": a_runs, prefix + "iqm": (a_low + a_high) / 2, prefix + "iqm_low": a_low,
+                    prefix + "iqm_high": a_high})
+    return row
 
 
 def test_an_ordering_only_where_the_intervals_do_not_overlap():
@@ -32,6 +36,9 @@ def test_an_ordering_only_where_the_intervals_do_not_overlap():
     assert ordering("a", a, "b", b) == "**a < b**" and ordering("a", a, "b", b, "authors") == "**b < a**"
     assert ordering("a", a, "b", _row(0.85, 0.95, authors=(0.1, 0.2, 2)), "authors").startswith("n/a (3 / 2")
     assert ordering("a", a, "b", _row(0.85, 0.95), "authors").startswith("n/a (3 / 0")  # never logged
+    # and the training alignment on its own intervals too
+    a, b = _row(0.70, 0.80, alignment=(0.95, 1.0, 3)), _row(0.85, 0.95, alignment=(0.4, 0.6, 3))
+    assert ordering("a", a, "b", b, "alignment") == "**b < a**" and ordering("a", a, "b", b) == "**a < b**"
 
 
 def test_separated_pairs_at_five_seeds():
@@ -40,8 +47,8 @@ def test_separated_pairs_at_five_seeds():
     assert ordering("a", _row(0.1, 0.9, runs=5), "b", _row(0.5, 0.6, runs=4)) == "not separated at 5 / 4 seeds"
 
 
-def _run(name, finals, seed, strategy):
-    rows = [{"iteration": 1, "frames": 100, "train/alignment": 0.5, "eval/reward_normalized": finals}]
+def _run(name, finals, seed, strategy, alignment=0.5):
+    rows = [{"iteration": 1, "frames": 100, "train/alignment": alignment, "eval/reward_normalized": finals}]
     config = {"seed": seed, "total_frames": 100, "beta": 2.0, "coordinator": {"strategy": strategy},
               "env": {"layout": "landmarks3", "goal_set": "all", "n_agents": 2}}
     return Run(Path(name), config, rows, {"frames": 100, "wall_time_s": 1.0}, method=strategy, provenance=[])
@@ -50,17 +57,24 @@ def _run(name, finals, seed, strategy):
 def test_the_report_lines_from_real_intervals():
     """Through method_table's bootstrap: 3 seeds far apart are ordered, 3 seeds that interleave are not, and an
     unfinished group takes no part."""
-    groups = {"low": [_run(f"l{s}", 0.30 + 0.01 * s, s, "independent") for s in range(3)],
-              "high": [_run(f"h{s}", 0.90 + 0.01 * s, s, "centralized") for s in range(3)],
-              "mixed": [_run(f"m{s}", v, s, "gcg") for s, v in enumerate((0.29, 0.95, 0.6))]}
+    groups = {"low": [_run(f"l{s}", 0.30 + 0.01 * s, s, "independent", 0.04 + 0.01 * s) for s in range(3)],
+              "high": [_run(f"h{s}", 0.90 + 0.01 * s, s, "centralized", 1.0) for s in range(3)],
+              "mixed": [_run(f"m{s}", v, s, "gcg", a) for s, (v, a) in enumerate(((0.29, 0.9), (0.95, 1.0),
+                                                                                   (0.6, 0.97)))]}
     table = method_table(groups, reps=200)
     table["late"] = {**table["high"], "finished": False}
     lines = ordering_lines(table)
     body = {line.split(" | ")[0][2:]: line for line in lines if line.startswith("| ") and " vs " in line}
     assert set(body) == {"low vs high", "low vs mixed", "high vs mixed"}  # the unfinished group is left out
-    assert "| **low < high** |" in body["low vs high"] and "paper" not in lines[3]
-    assert "| not separated at 3 seeds |" in body["low vs mixed"]
-    assert "| not separated at 3 seeds |" in body["high vs mixed"]
+    assert "paper" not in lines[3] and "training alignment" in lines[3]
+    cells = {pair: line.split(" | ") for pair, line in body.items()}  # pair, ours, its intervals, authors', ...
+    assert cells["low vs high"][1] == "**low < high**" and cells["low vs high"][5] == "**low < high**"
+    assert cells["low vs mixed"][1] == "not separated at 3 seeds" and cells["low vs mixed"][5] == "**low < mixed**"
+    # alignment 1, 1, 1 against 0.90, 0.97, 1.00: the intervals touch at 1, so not separated
+    assert cells["high vs mixed"][1] == "not separated at 3 seeds" and cells["high vs mixed"][5].startswith(
+        "not separated at 3 seeds")
+    # at 3 seeds the IQM is the mean (a quarter of 3 trims nothing)
+    assert cells["low vs mixed"][6].startswith("0.050 [0.040, 0.060] / 0.957 [0.900, 1.000]")
     assert body["low vs high"].count("n/a (0 / 0 seeds; 3 needed)") == 1  # no authors' measure logged
     assert ordering_lines({"low": table["low"], "late": table["late"]}) == []  # one finished method: no table
 

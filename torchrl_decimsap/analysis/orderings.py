@@ -3,9 +3,9 @@
 The project's rule for claims (README, "Results"): an ordering between two methods is stated only where their
 95 % stratified-bootstrap confidence intervals of the IQM (:mod:`.statistics`, Agarwal et al. 2021) do not
 overlap; otherwise the pair is "not separated at N seeds". :func:`ordering` applies the rule to two rows of
-:func:`.report.method_table`, in our measure (``eval/reward_normalized``) and in the authors' (SPEC 6,
-``eval/reward_normalized_authors``); :func:`ordering_lines` writes a row per pair of finished methods, beside
-the paper's means where it has a number for both (SPEC 8; the paper gives no intervals, so its column is its
+:func:`.report.method_table`, in our measure (``eval/reward_normalized``), in the authors' (SPEC 6,
+``eval/reward_normalized_authors``) and in training alignment; :func:`ordering_lines` writes a row per pair of
+finished methods, beside the paper's means where it has a number for both (SPEC 8; the paper gives no intervals, so its column is its
 means only). A verdict needs :data:`MIN_SEEDS` seeds of each method. How strong it is depends on the seeds: at 3
 and 4 seeds the bootstrap interval of the IQM is the range of the values, so two methods are ordered when their
 seeds' ranges do not overlap, which two methods of one and the same distribution do with probability
@@ -31,6 +31,11 @@ MIN_SEEDS = 3
 MEASURES = {"ours": "", "authors": "authors_"}
 """A measure's prefix of the keys of a :func:`.report.method_table` row (``iqm_low``, ``authors_iqm_low``...)."""
 
+FINAL_MEASURES = {**MEASURES, "alignment": "alignment_"}
+"""The final numbers' table adds the training alignment over the last 20 iterations (the paper's claims 2, 5 and
+6 are about it: ``alignment_iqm_low``...). The over-the-budget table keeps the two evaluation measures: an export
+precomputes alignment at a quarter, half, three quarters and the end only (:data:`.aggregates.FRACTIONS`)."""
+
 
 def chance_of_separation(n: int) -> float:
     """The probability that the values of two groups of ``n`` seeds from one continuous distribution have ranges
@@ -42,11 +47,10 @@ def chance_of_separation(n: int) -> float:
 
 def ordering(a: str, row_a: dict, b: str, row_b: dict, measure: str = "ours", min_seeds: int = MIN_SEEDS) -> str:
     """``a < b`` or ``b < a`` where the two 95 % CIs of the IQM do not overlap (touching intervals overlap),
-    else ``not separated at n_a / n_b seeds``; ``n/a`` where a method has fewer than ``min_seeds`` seeds with the
+    else ``not separated at n_a / n_b seeds``, in ``measure`` (a key of :data:`FINAL_MEASURES`); ``n/a`` where a method has fewer than ``min_seeds`` seeds with the
     measure, or an interval is missing (NaN: a run without the value)."""
-    k = MEASURES[measure]
-    runs = lambda row: row["authors_runs"] if measure == "authors" else row["runs"]  # noqa: E731
-    n_a, n_b = runs(row_a), runs(row_b)
+    k = FINAL_MEASURES[measure]
+    n_a, n_b = row_a[k + "runs"], row_b[k + "runs"]
     if min(n_a, n_b) < min_seeds:
         return f"n/a ({n_a} / {n_b} seeds; {min_seeds} needed)"
     low_a, high_a, low_b, high_b = (row_a[k + "iqm_low"], row_a[k + "iqm_high"], row_b[k + "iqm_low"],
@@ -71,7 +75,7 @@ def short_names(methods) -> dict[str, str]:
 
 
 def _interval(row: dict, measure: str) -> str:
-    k = MEASURES[measure]
+    k = FINAL_MEASURES[measure]
     if row[k + "iqm"] != row[k + "iqm"]:
         return "n/a"
     return f"{row[k + 'iqm']:.3f} [{row[k + 'iqm_low']:.3f}, {row[k + 'iqm_high']:.3f}]"
@@ -91,13 +95,16 @@ def ordering_lines(table: dict[str, dict], min_seeds: int = MIN_SEEDS) -> list[s
              f"not overlap; at least {min_seeds} seeds of each method; unfinished runs left out). At 3-4 seeds "
              "these intervals are the ranges of the values: two methods of one distribution would be ordered with "
              f"probability {chance_of_separation(3):.2f} at 3 + 3 seeds, {chance_of_separation(4):.2f} at 4 + 4, "
-             f"{chance_of_separation(5):.3f} at 5 + 5, with no correction over the pairs and measures:", "",
-             "| pair | ours | intervals (ours) | authors' measure | intervals (authors') |"
-             + (" paper's means (authors' measure) |" if paper else ""), "|---|---|---|---|---|" + ("---|" if paper else "")]
+             f"{chance_of_separation(5):.3f} at 5 + 5, with no correction over the pairs and measures. Training "
+             "alignment is over each run's last 20 iterations; centralized's (1) and the aligned baselines' (their "
+             "target) are set by construction:", "",
+             "| pair | ours | intervals (ours) | authors' measure | intervals (authors') | training alignment | "
+             "intervals (alignment) |" + (" paper's means (authors' measure) |" if paper else ""),
+             "|---|---|---|---|---|---|---|" + ("---|" if paper else "")]
     for a, b in combinations(done, 2):
         ra, rb = done[a], done[b]
         cells = [f"{name[a]} vs {name[b]}"]
-        for measure in MEASURES:
+        for measure in FINAL_MEASURES:
             cells += [ordering(name[a], ra, name[b], rb, measure, min_seeds),
                       f"{_interval(ra, measure)} / {_interval(rb, measure)}"]
         if paper:

@@ -64,7 +64,8 @@ def method_table(groups: dict[str, list[Run]], reps: int = 2000) -> dict[str, di
     """Per group (:func:`.runs.by_method`): the final evaluation normalised reward (IQM with its CI, mean, std
     over seeds; :func:`.statistics.interval_estimates`), training alignment over the last 20 iterations (mean,
     std), final evaluation specialization, mean env steps reached and wall time, and how many seeds finished.
-    Beside it the final authors' measure (SPEC 6; ``authors_*``, over the runs that logged it, ``authors_runs``)
+    Beside it the final authors' measure (SPEC 6; ``authors_*``, over the runs that logged it, ``authors_runs``),
+    the IQM interval of the training alignment (``alignment_iqm``, ``alignment_iqm_low``... ``alignment_runs``)
     and, where the paper has a number for the method (:func:`.paper.paper_reference`, SPEC 8), that number
     (``paper``) and per run ``(seed, env steps or None, highest value)`` of :func:`.paper.first_reach`."""
     stats = interval_estimates({m: np.array([final(r, "eval/reward_normalized") for r in rs])
@@ -72,6 +73,9 @@ def method_table(groups: dict[str, list[Run]], reps: int = 2000) -> dict[str, di
     authors = {m: np.array([v for v in (final(r, AUTHORS_KEY) for r in rs) if v == v]) for m, rs in groups.items()}
     logged = {m: v for m, v in authors.items() if v.size}
     authors_stats = interval_estimates(logged, reps=reps) if logged else {}
+    aligned = {m: np.array([v for v in (_mean_last(r, "train/alignment") for r in rs) if v == v])
+               for m, rs in groups.items()}
+    alignment_stats = interval_estimates({m: v for m, v in aligned.items() if v.size}, reps=reps)
     nan = {k: float("nan") for k in ("iqm", "iqm_low", "iqm_high", "mean", "std")}
     methods: dict[str, list[Run]] = {}
     for rs in groups.values():
@@ -85,6 +89,8 @@ def method_table(groups: dict[str, list[Run]], reps: int = 2000) -> dict[str, di
         out[m] = {**stats[m], "alignment": align[0], "alignment_std": align[1],
                   **{f"authors_{k}": v for k, v in authors_stats.get(m, nan).items() if k != "runs"},
                   "authors_runs": int(authors[m].size), "paper": paper,
+                  **{f"alignment_{k}": v for k, v in alignment_stats.get(m, nan).items()
+                     if k not in ("runs", "mean", "std")}, "alignment_runs": int(aligned[m].size),
                   "first_reach": None if paper is None else
                   [(r.config.get("seed"), *first_reach(r, paper[0])) for r in rs],
                   "specialization": _nan_stats([final(r, "eval/specialization") for r in rs])[0],
