@@ -28,7 +28,9 @@ def test_role_tables_by_hand():
     success = torch.tensor([True, True, True, False, False, False, False])
     nowhere = role_tables(members[:1], torch.tensor([[-1, -1]]), success[:1], [0, 2], 3)
     assert nowhere["same_landmark"][0][1] == 0.0  # two agents on no landmark did not take the same one
-    t = role_tables(members, landmark, success, [0, 2], 3)
+    t = role_tables(members, landmark, success, [0, 2], 3, length=torch.tensor([10., 20, 30, 50, 60, 50, 50]))
+    assert t["length"][0][1] == 15.0 and t["length"][1][2] == 55.0 and math.isnan(t["length"][2][0])
+    assert "length" not in role_tables(members, landmark, success, [0, 2], 3)
     s, same = torch.tensor(t["success"]), torch.tensor(t["same_landmark"])
     assert s[0, 1] == 1.0 and s[1, 0] == 1.0 and s[1, 2] == 0.0 and s[2, 1] == 0.0 and s[0, 2] == 0.0
     assert same[1, 2] == 1.0 and same[2, 1] == 1.0 and same[0, 1] == 0.0 and same[0, 2] == 0.0
@@ -69,10 +71,11 @@ class _ScriptedEnv:
 
 def test_steps_on_landmarks_count_until_each_world_is_done():
     goal = torch.tensor([[[1, 1, 0]] * 2] * 2, dtype=torch.bool)
-    landmark, success = _play(_ScriptedEnv(), lambda td: td, 6, goal)
+    landmark, success, length = _play(_ScriptedEnv(), lambda td: td, 6, goal)
     # world 0: agent 0 on landmark 0 for its 2 steps (not the 4 on landmark 1 after it ended), agent 1 on landmark 1
     # world 1 (6 steps): agent 0 on landmark 0 once, landmark 1 five times; agent 1 on landmark 0 twice, 1 four times
     assert landmark.tolist() == [[0, 1], [1, 1]] and success.tolist() == [True, False]
+    assert length.tolist() == [2.0, 6.0]  # world 1 never ended: the step limit
 
 
 def test_the_reports_roles_table_names_the_failing_pairs():
@@ -90,12 +93,42 @@ def test_the_reports_roles_table_names_the_failing_pairs():
     lines = role_lines({"population=2": [run], "none": [Run(Path("r1"), {"seed": 0}, [], {}, method="none")]})
     # goal 110: the pair fails in one slot order; both members end on landmark 0 in >= 0.8 of their episodes? member
     # 1 does not (0.5): failing, no fixed role. Goal 011: both hold a fixed role, on different landmarks.
-    assert lines[-1] == "| r0 | population=2 | 3 | 10 | 2 | 1 | 0 | 0 | 110: 0-1 |"
+    row = lambda lines: next(line for line in lines if line.startswith("| r0 "))  # noqa: E731
+    assert row(lines) == "| r0 | population=2 | 3 | 10 | 2 | 1 | 0 | 0 | 110: 0-1 | n/a | n/a | n/a |"  # no lengths
     table["goals"]["110"]["preference"][1] = [0.85, 0.1]
-    assert role_lines({"population=2": [run]})[-1] == "| r0 | population=2 | 3 | 10 | 2 | 1 | 1 | 1 | 110: 0-1 |"
+    assert row(role_lines({"population=2": [run]})) == ("| r0 | population=2 | 3 | 10 | 2 | 1 | 1 | 1 | 110: 0-1 | "
+                                                        "n/a | n/a | n/a |")
     table["goals"]["011"]["preference"][1] = [0.9, 0.1]  # now also the same fixed role in 011, which succeeds
     assert fixed_role_cells(table) == {("110", 0, 1), ("011", 0, 1)} and failing_cells(table) == {("110", 0, 1)}
     assert role_lines({"none": [Run(Path("r1"), {"seed": 0}, [], {}, method="none")]}) == []
+
+
+def test_episode_length_by_how_a_pair_holds_its_roles():
+    """3 members in goal "110": 0 fixed on landmark 0, 1 fixed on landmark 1, 2 flexible; 3 fixed on landmark 0.
+    Each pair's cell is the mean of its two slot orders, and each kind averages its own cells only."""
+    from pathlib import Path
+
+    from torchrl_decimsap.analysis.report import Run
+    from torchrl_decimsap.analysis.roles_report import length_by_role, role_kind
+
+    nan = float("nan")
+    assert role_kind([0.9, 0.1], [0.0, 0.8]) == "complementary" and role_kind([0.9, 0.1], [0.85, 0.1]) == "same"
+    assert role_kind([0.9, 0.1], [0.5, 0.5]) == "flexible" and role_kind([0.5, 0.5], [0.5, 0.5]) == "flexible"
+    length = [[nan, 20, 40, 100], [30, nan, 60, 26], [40, 70, nan, 50], [100, 24, 50, nan]]
+    table = {"members": 4, "episodes_per_pair": 5, "goals": {"110": {
+        "landmarks": [0, 1], "success": [[nan, 1, 1, 0], [1, nan, 1, 1], [1, 1, nan, 1], [0, 1, 1, nan]],
+        "same_landmark": [[0.0] * 4] * 4, "preference": [[1.0, 0.0], [0.0, 0.9], [0.5, 0.5], [0.95, 0.0]],
+        "length": length}}}
+    by_kind = length_by_role(table)
+    # complementary: 0-1 (25), 1-3 (25); flexible: 0-2 (40), 1-2 (65), 2-3 (50); same: 0-3 (100)
+    assert by_kind["complementary"] == (25.0, 2) and by_kind["same"] == (100.0, 1)
+    assert by_kind["flexible"] == (pytest.approx(155 / 3), 3)
+    del table["goals"]["110"]["length"]
+    assert all(n == 0 for _, n in length_by_role(table).values())
+    table["goals"]["110"]["length"] = length
+    run = Run(Path("r0"), {"seed": 3, "population": 4}, [], {}, method="population=4", roles=table)
+    assert next(line for line in role_lines({"p": [run]}) if line.startswith("| r0 ")).endswith(
+        "| 25.0 (2) | 51.7 (3) | 100.0 (1) |")
 
 
 def test_roles_routes_each_worlds_members_to_its_landmarks(monkeypatch):
@@ -110,7 +143,7 @@ def test_roles_routes_each_worlds_members_to_its_landmarks(monkeypatch):
         members = env.transform[-1].members
         first = goal_hot[0, 0].nonzero().flatten()
         landmark = torch.where(members == 0, first[0], first[1])
-        return landmark, landmark[:, 0] != landmark[:, 1]
+        return landmark, landmark[:, 0] != landmark[:, 1], (10 * members[:, 0] + members[:, 1]).float()
 
     monkeypatch.setattr(roles_module, "_play", scripted)
     tiny = ["env.num_envs=4", "env.max_steps=10", "model.hidden=8", "logger=none", "progress=false",
@@ -123,3 +156,4 @@ def test_roles_routes_each_worlds_members_to_its_landmarks(monkeypatch):
         same, success = torch.tensor(t["same_landmark"]), torch.tensor(t["success"])
         assert same[1, 2] == same[2, 1] == 1.0 and same[0, 1] == same[2, 0] == 0.0
         assert success[0, 2] == success[1, 0] == 1.0 and success[1, 2] == 0.0
+        assert t["length"][2][1] == 21.0 and t["length"][1][2] == 12.0  # each pair's own episodes

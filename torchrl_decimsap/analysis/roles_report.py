@@ -45,6 +45,43 @@ def fixed_role_cells(table: dict, fixed: float = FIXED) -> set[tuple[str, int, i
     return out
 
 
+ROLE_KINDS = ("complementary", "flexible", "same")
+"""How a pair of members stands in a goal: both hold fixed roles on different landmarks (``complementary``), on
+the same one (``same``), or at least one of them holds none (``flexible``)."""
+
+
+def role_kind(pref_a: list[float], pref_b: list[float], fixed: float = FIXED) -> str:
+    """:data:`ROLE_KINDS` of a pair from the two members' preferences over the goal's landmarks."""
+    role = lambda pref: next((j for j, p in enumerate(pref) if p >= fixed), None)  # noqa: E731
+    a, b = role(pref_a), role(pref_b)
+    if a is None or b is None:
+        return "flexible"
+    return "same" if a == b else "complementary"
+
+
+def length_by_role(table: dict, fixed: float = FIXED) -> dict[str, tuple[float, int]]:
+    """Per :data:`ROLE_KINDS`: the mean episode length (env steps, both slot orders) over the (pair, goal) cells of
+    that kind, and how many cells; ``(nan, 0)`` for a kind without cells, and every kind so when the table has no
+    lengths (a ``roles.json`` written before they were measured). The test of a hypothesis from the population
+    study: that pairs without complementary fixed roles settle who takes which landmark during the episode, and
+    so are slower."""
+    cells: dict[str, list[float]] = {k: [] for k in ROLE_KINDS}
+    for t in table["goals"].values():
+        length, pref = t.get("length"), t["preference"]
+        if length is None:
+            continue
+        for a in range(len(pref)):
+            for b in range(a + 1, len(pref)):
+                values = [v for v in (length[a][b], length[b][a]) if v == v]
+                if values:
+                    cells[role_kind(pref[a], pref[b], fixed)].append(sum(values) / len(values))
+    return {k: (sum(v) / len(v) if v else float("nan"), len(v)) for k, v in cells.items()}
+
+
+def _length_cell(mean: float, n: int) -> str:
+    return "n/a" if n == 0 else f"{mean:.1f} ({n})"
+
+
 def role_lines(groups: dict[str, list[Run]]) -> list[str]:
     """Markdown: a row per run with ``roles.json`` (empty when none has it)."""
     runs = [r for rs in groups.values() for r in rs if r.roles is not None]
@@ -57,12 +94,19 @@ def role_lines(groups: dict[str, list[Run]]) -> list[str]:
              "property of the member, pooled over its partners: the table shows the two together, not that one "
              "causes the other):", "",
              "| run | method | seed | episodes per pair and goal | (pair, goal) cells | failing | same fixed role | "
-             "failing and same fixed role | failing cells (goal: members) |", "|---|---|---|---|---|---|---|---|---|"]
+             "failing and same fixed role | failing cells (goal: members) | episode length: complementary fixed "
+             "roles | flexible | same fixed role |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in runs:
         P, goals = r.roles["members"], r.roles["goals"]
         fails, fixed = failing_cells(r.roles), fixed_role_cells(r.roles)
         cells = "; ".join(f"{g}: {a}-{b}" for g, a, b in sorted(fails)) or "none"
+        by_kind = length_by_role(r.roles)
         lines.append(f"| {r.name} | {r.method} | {r.config.get('seed')} | {r.roles.get('episodes_per_pair')} | "
                      f"{P * (P - 1) // 2 * len(goals)} | "
-                     f"{len(fails)} | {len(fixed)} | {len(fails & fixed)} | {cells} |")
+                     f"{len(fails)} | {len(fixed)} | {len(fails & fixed)} | {cells} | "
+                     + " | ".join(_length_cell(*by_kind[k]) for k in ROLE_KINDS) + " |")
+    lines += ["", "Episode length: the mean env steps of a (pair, goal) cell's episodes (both slot orders; a failed "
+              "episode counts the step limit), averaged over the cells whose two members hold complementary fixed "
+              "roles (each fixed, on different landmarks), where at least one is flexible, or the same fixed role; "
+              "in brackets the cells; n/a: none, or lengths not measured (a `roles.json` from before they were)."]
     return lines

@@ -13,6 +13,8 @@ Per goal (:func:`role_tables`):
 - ``success [P, P]`` (row: the slot-0 member, column: the slot-1 member): the share of the pair's episodes in which
   the goal was reached;
 - ``same_landmark [P, P]``: the share in which both agents took the same goal landmark;
+- ``length [P, P]``: the pair's mean episode length in env steps (an episode that never reaches the goal counts
+  the step limit, as the coordinated evaluation's episodes do);
 - ``preference [P, 2]``: per member, over all its episodes in either slot, the share whose landmark was the
   goal's first / second landmark (the rest touched neither).
 
@@ -52,10 +54,11 @@ def main_landmarks(steps_on: torch.Tensor, goal_hot: torch.Tensor) -> torch.Tens
 
 
 def role_tables(members: torch.Tensor, landmark: torch.Tensor, success: torch.Tensor, landmarks: list[int],
-                n_members: int) -> dict:
+                n_members: int, length: torch.Tensor | None = None) -> dict:
     """The tables of one goal from its episodes (``members [B, 2]``, ``landmark [B, 2]`` of :func:`main_landmarks`,
-    ``success [B]``; ``landmarks``: the goal's two landmarks): ``success`` and ``same_landmark`` ``[P, P]`` (NaN
-    where a pair has no episode, the diagonal), ``preference [P, 2]`` (NaN for a member without episodes)."""
+    ``success [B]``, ``length [B]`` env steps; ``landmarks``: the goal's two landmarks): ``success``,
+    ``same_landmark`` and (given ``length``) ``length`` ``[P, P]`` (NaN where a pair has no episode, the diagonal),
+    ``preference [P, 2]`` (NaN for a member without episodes)."""
     P = n_members
     cell = members[:, 0] * P + members[:, 1]
     count = torch.zeros(P * P).index_add_(0, cell, torch.ones(len(cell)))
@@ -64,8 +67,11 @@ def role_tables(members: torch.Tensor, landmark: torch.Tensor, success: torch.Te
     who, where = members.reshape(-1), landmark.reshape(-1)
     played = torch.zeros(P).index_add_(0, who, torch.ones(len(who)))
     preference = torch.stack([torch.zeros(P).index_add_(0, who, (where == lm).float()) / played for lm in landmarks], -1)
-    return {"landmarks": list(landmarks), "success": per_pair(success).tolist(),
-            "same_landmark": per_pair(same).tolist(), "preference": preference.tolist()}
+    out = {"landmarks": list(landmarks), "success": per_pair(success).tolist(),
+           "same_landmark": per_pair(same).tolist(), "preference": preference.tolist()}
+    if length is not None:
+        out["length"] = per_pair(length).tolist()
+    return out
 
 
 def roles(cfg: TrainConfig, c: Components, episodes: int | None = None) -> dict:
@@ -95,28 +101,32 @@ def roles(cfg: TrainConfig, c: Components, episodes: int | None = None) -> dict:
                                                         observe_other_goals=c.coordinator.observe_other_goals))
             env.append_transform(FixedMembers(members, P))
             goal_hot = gs.multi_hot(goals).bool()
-            landmark, success = _play(env, c.actor, base.max_steps, goal_hot)
-            out["goals"][gs.names[g]] = role_tables(members, landmark, success, hot.nonzero().flatten().tolist(), P)
+            landmark, success, length = _play(env, c.actor, base.max_steps, goal_hot)
+            out["goals"][gs.names[g]] = role_tables(members, landmark, success, hot.nonzero().flatten().tolist(), P,
+                                                    length)
     return out
 
 
-def _play(env, policy, max_steps: int, goal_hot: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """One fresh episode per world: :func:`main_landmarks` over the episode's steps and success."""
+def _play(env, policy, max_steps: int, goal_hot: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """One fresh episode per world: :func:`main_landmarks` over the episode's steps, success and the episode's
+    length in env steps (``max_steps`` for a world that never ends)."""
     B = env.batch_size[0]
     finished, success = torch.zeros(B, dtype=torch.bool), torch.zeros(B, dtype=torch.bool)
+    length = torch.full((B,), float(max_steps))
     steps_on = torch.zeros(goal_hot.shape)
     td = env.reset()
-    for _ in range(max_steps):
+    for t in range(max_steps):
         td = env.step(policy(td))
         nxt = td.get("next")
         steps_on += nxt.get(keys.TOUCHES).cpu().float() * (~finished)[:, None, None]
         done = nxt.get(keys.DONE).squeeze(-1).cpu() & ~finished
         success |= done & nxt.get(keys.AGENT_TERMINATED).squeeze(-1).cpu().all(-1)
+        length[done] = t + 1
         finished |= done
         if finished.all():
             break
         td = step_mdp(td)
-    return main_landmarks(steps_on, goal_hot), success
+    return main_landmarks(steps_on, goal_hot), success, length
 
 
 def write_roles(run_dir: Path, cfg: TrainConfig, c: Components, episodes: int | None = None) -> dict:
