@@ -59,15 +59,16 @@ def role_kind(pref_a: list[float], pref_b: list[float], fixed: float = FIXED) ->
     return "same" if a == b else "complementary"
 
 
-def length_by_role(table: dict, fixed: float = FIXED) -> dict[str, tuple[float, int]]:
-    """Per :data:`ROLE_KINDS`: the mean episode length (env steps, both slot orders) over the (pair, goal) cells of
-    that kind, and how many cells; ``(nan, 0)`` for a kind without cells, and every kind so when the table has no
-    lengths (a ``roles.json`` written before they were measured). The test of a hypothesis from the population
+def length_by_role(table: dict, fixed: float = FIXED, key: str = "length") -> dict[str, tuple[float, int]]:
+    """Per :data:`ROLE_KINDS`: the mean episode length (env steps, both slot orders; ``key`` ``"length"``: every
+    episode, ``"length_success"``: the successful ones) over the (pair, goal) cells of that kind that have one,
+    and how many cells; ``(nan, 0)`` for a kind without cells, and every kind so when the table has no lengths (a
+    ``roles.json`` written before they were measured). The test of a hypothesis from the population
     study: that pairs without complementary fixed roles settle who takes which landmark during the episode, and
     so are slower."""
     cells: dict[str, list[float]] = {k: [] for k in ROLE_KINDS}
     for t in table["goals"].values():
-        length, pref = t.get("length"), t["preference"]
+        length, pref = t.get(key), t["preference"]
         if length is None:
             continue
         for a in range(len(pref)):
@@ -78,8 +79,11 @@ def length_by_role(table: dict, fixed: float = FIXED) -> dict[str, tuple[float, 
     return {k: (sum(v) / len(v) if v else float("nan"), len(v)) for k, v in cells.items()}
 
 
-def _length_cell(mean: float, n: int) -> str:
-    return "n/a" if n == 0 else f"{mean:.1f} ({n})"
+def _length_cell(every: tuple[float, int], successful: tuple[float, int]) -> str:
+    """``every episode / the successful ones (cells)``."""
+    if every[1] == 0:
+        return "n/a"
+    return f"{every[0]:.1f} / " + ("n/a" if successful[1] == 0 else f"{successful[0]:.1f}") + f" ({every[1]})"
 
 
 def role_lines(groups: dict[str, list[Run]]) -> list[str]:
@@ -100,13 +104,14 @@ def role_lines(groups: dict[str, list[Run]]) -> list[str]:
         P, goals = r.roles["members"], r.roles["goals"]
         fails, fixed = failing_cells(r.roles), fixed_role_cells(r.roles)
         cells = "; ".join(f"{g}: {a}-{b}" for g, a, b in sorted(fails)) or "none"
-        by_kind = length_by_role(r.roles)
+        every, successful = length_by_role(r.roles), length_by_role(r.roles, key="length_success")
         lines.append(f"| {r.name} | {r.method} | {r.config.get('seed')} | {r.roles.get('episodes_per_pair')} | "
                      f"{P * (P - 1) // 2 * len(goals)} | "
                      f"{len(fails)} | {len(fixed)} | {len(fails & fixed)} | {cells} | "
-                     + " | ".join(_length_cell(*by_kind[k]) for k in ROLE_KINDS) + " |")
-    lines += ["", "Episode length: the mean env steps of a (pair, goal) cell's episodes (both slot orders; a failed "
-              "episode counts the step limit), averaged over the cells whose two members hold complementary fixed "
-              "roles (each fixed, on different landmarks), where at least one is flexible, or the same fixed role; "
-              "in brackets the cells; n/a: none, or lengths not measured (a `roles.json` from before they were)."]
+                     + " | ".join(_length_cell(every[k], successful[k]) for k in ROLE_KINDS) + " |")
+    lines += ["", "Episode length: the mean env steps of a (pair, goal) cell's episodes (both slot orders), every "
+              "episode (a failed one counts the step limit) / the successful ones only, averaged over the cells "
+              "whose two members hold complementary fixed roles (each fixed, on different landmarks), where at "
+              "least one is flexible, or the same fixed role; in brackets the cells; n/a: none, or lengths not "
+              "measured (a `roles.json` from before they were)."]
     return lines

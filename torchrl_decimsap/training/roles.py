@@ -14,7 +14,8 @@ Per goal (:func:`role_tables`):
   the goal was reached;
 - ``same_landmark [P, P]``: the share in which both agents took the same goal landmark;
 - ``length [P, P]``: the pair's mean episode length in env steps (an episode that never reaches the goal counts
-  the step limit, as the coordinated evaluation's episodes do);
+  the step limit, as the coordinated evaluation's episodes do), and ``length_success [P, P]`` over the episodes
+  that reach it only (NaN for a pair that never does): how long a pair takes when it succeeds;
 - ``preference [P, 2]``: per member, over all its episodes in either slot, the share whose landmark was the
   goal's first / second landmark (the rest touched neither).
 
@@ -57,7 +58,8 @@ def role_tables(members: torch.Tensor, landmark: torch.Tensor, success: torch.Te
                 n_members: int, length: torch.Tensor | None = None) -> dict:
     """The tables of one goal from its episodes (``members [B, 2]``, ``landmark [B, 2]`` of :func:`main_landmarks`,
     ``success [B]``, ``length [B]`` env steps; ``landmarks``: the goal's two landmarks): ``success``,
-    ``same_landmark`` and (given ``length``) ``length`` ``[P, P]`` (NaN where a pair has no episode, the diagonal),
+    ``same_landmark`` and (given ``length``) ``length`` and ``length_success`` ``[P, P]`` (NaN where a pair has
+    no episode, the diagonal),
     ``preference [P, 2]`` (NaN for a member without episodes)."""
     P = n_members
     cell = members[:, 0] * P + members[:, 1]
@@ -70,7 +72,9 @@ def role_tables(members: torch.Tensor, landmark: torch.Tensor, success: torch.Te
     out = {"landmarks": list(landmarks), "success": per_pair(success).tolist(),
            "same_landmark": per_pair(same).tolist(), "preference": preference.tolist()}
     if length is not None:
+        won = torch.zeros(P * P).index_add_(0, cell, success.float())
         out["length"] = per_pair(length).tolist()
+        out["length_success"] = (torch.zeros(P * P).index_add_(0, cell, length * success) / won).view(P, P).tolist()
     return out
 
 
