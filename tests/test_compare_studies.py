@@ -1,0 +1,68 @@
+"""Two studies side by side (analysis/compare_studies.py; the paper's claim 4): gaps to a reference method with
+bootstrap intervals, which study's gap is smaller only where they separate, and the training each needs."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torchrl_decimsap.analysis.compare_studies import _smaller, compare_lines, gap_interval
+from torchrl_decimsap.analysis.report import Run
+
+
+def _run(study, method, seed, curve, total=1000):
+    """A finished run whose evaluation (ours) at 100, 200, ... env steps follows ``curve``."""
+    rows = [{"iteration": i, "frames": 100 * i, "train/alignment": 0.5, "eval/reward_normalized": v}
+            for i, v in enumerate(curve, 1)]
+    config = {"seed": seed, "total_frames": 100 * len(curve), "coordinator": {"strategy": method}}
+    return Run(Path(f"{study}_{method}_{seed}"), config, rows, {"frames": 100 * len(curve), "wall_time_s": 1.0},
+               method=method, provenance=[])
+
+
+def test_the_gap_interval_by_hand():
+    a, b = np.array([0.9, 0.92, 0.94]), np.array([0.5, 0.5, 0.5])
+    gap, low, high = gap_interval(a, b, reps=500)
+    assert gap == pytest.approx(0.42)  # at 3 seeds the IQM is the mean
+    assert 0.9 - 0.5 <= low <= gap <= high <= 0.94 - 0.5  # within the range the resamples can reach
+    assert gap_interval(a, np.array([]))[0] != gap_interval(a, np.array([]))[0]  # NaN without values
+    assert gap_interval(b, a, reps=500)[0] == pytest.approx(-0.42)
+
+
+def test_which_gap_is_smaller_only_where_the_intervals_separate():
+    names = ("six", "three")
+    assert _smaller((0.4, 0.3, 0.5), (0.1, 0.05, 0.2), names) == "**smaller in three**"
+    assert _smaller((0.1, 0.05, 0.2), (0.4, 0.3, 0.5), names) == "**larger in three**"
+    assert _smaller((0.4, 0.3, 0.5), (0.25, 0.2, 0.3), names) == "not separated"  # touching
+    assert _smaller((-0.4, -0.5, -0.3), (-0.1, -0.2, -0.05), names) == "**smaller in three**"  # below the reference
+    assert _smaller((0.4, 0.3, 0.5), (-0.1, -0.2, 0.0), names) == "separated, not by size"
+    assert _smaller((0.4, 0.3, 0.5), (float("nan"),) * 3, names) == "n/a"
+
+
+def test_two_studies_side_by_side():
+    """'six': independent far below the others, everyone slow; 'three': gaps small, 10x faster to 0.9."""
+    slow = lambda top: [0.2] * 49 + [top]  # noqa: E731  first >= 0.9 at 5,000 env steps
+    fast = lambda top: [0.2] * 4 + [top] * 46  # noqa: E731  ... at 500
+    six = {"independent": [_run("six", "independent", s, [0.3 + 0.01 * s] * 50) for s in range(3)],
+           "gcg": [_run("six", "gcg", s, slow(0.95 + 0.01 * s)) for s in range(3)]}
+    three = {"independent": [_run("three", "independent", s, fast(0.90 + 0.01 * s)) for s in range(3)],
+             "gcg": [_run("three", "gcg", s, fast(0.95 + 0.01 * s)) for s in range(3)],
+             "centralized": [_run("three", "centralized", s, fast(1.0)) for s in range(3)]}
+    lines = compare_lines({"six": six, "three": three}, reps=300)
+    text = "\n".join(lines)
+    assert "Methods in both: independent, gcg" in text and "centralized" not in text  # only the shared methods
+    gap = next(line for line in lines if line.startswith("| gcg | +"))
+    cells = gap.split(" | ")
+    assert cells[1].startswith("+0.650") and cells[2].startswith("+0.050") and cells[3] == "**smaller in three**"
+    assert cells[4:] == ["n/a", "n/a", "n/a |"]  # no authors' measure logged
+    reach = [line for line in lines if line.startswith("| ")][-2:]
+    assert reach[0] == ("| independent | > 5,000 (seed 0: never, seed 1: never, seed 2: never) | 500 (seed 0: 500, "
+                        "seed 1: 500, seed 2: 500) | n/a |")
+    assert reach[1].startswith("| gcg | 5,000 (seed 0: 5,000") and reach[1].endswith("| 10.0 |")
+
+
+def test_the_command_refuses_a_bad_threshold_before_reading(tmp_path, capsys):
+    from torchrl_decimsap.analysis.compare_studies import main
+
+    with pytest.raises(SystemExit):
+        main([str(tmp_path / "a"), str(tmp_path / "b"), "--threshold", "1.5"])
+    assert "allowed: a value in (0, 1]" in capsys.readouterr().err
