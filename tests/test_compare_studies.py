@@ -26,6 +26,8 @@ def test_the_gap_interval_by_hand():
     assert 0.9 - 0.5 <= low <= gap <= high <= 0.94 - 0.5  # within the range the resamples can reach
     assert gap_interval(a, np.array([]))[0] != gap_interval(a, np.array([]))[0]  # NaN without values
     assert gap_interval(b, a, reps=500)[0] == pytest.approx(-0.42)
+    outliers = np.array([0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 10.0, 10.0])  # IQM 1 (a quarter trimmed at each end), mean 3
+    assert gap_interval(outliers, np.zeros(3), reps=200)[0] == pytest.approx(1.0)
 
 
 def test_which_gap_is_smaller_only_where_the_intervals_separate():
