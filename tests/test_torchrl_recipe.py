@@ -1,13 +1,13 @@
 """TorchRL's own multi-agent PPO recipe (tutorials/sphinx-tutorials/multiagent_ppo.py) runs on the goal stack.
 
-``recipe`` is the README's snippet, call for call (its sizes as arguments, the test's hook where the README
-prints): the tutorial unchanged except for names (``Collector``, ``entropy_coeff``, ``action_spec_unbatched``,
+``recipe`` is the snippet of docs/TORCHRL_RECIPE.md, call for call (its sizes as arguments, the test's hook where
+the snippet prints): the tutorial unchanged except for names (``Collector``, ``entropy_coeff``, ``action_spec_unbatched``,
 ``critic_network_params``, ``append_transform`` on the already transformed env, the env itself) and the action
 distribution (one categorical of 9 per agent from logits instead of a TanhNormal), without the tutorial's
 done-expansion lines (the env declares each agent's own done; expanding the world's done over the agents would
 overwrite it), and with the episode-reward metric read on the agents' live steps (``("agents", "mask")``).
 
-It runs twice: as in the README, and with every spawn pinned next to landmarks 0 and 2, so that many agents end
+It runs twice: as in that document, and with every spawn pinned next to landmarks 0 and 2, so that many agents end
 their own episodes on their first step while their worlds run on (a world ends when all its agents are done),
 and the tutorial's unmasked metric would count them again on every later step.
 """
@@ -35,7 +35,7 @@ EARLY_ENDS = [A[0], A[2]]  # spawns touching landmarks 0 and 2: goals 100, 001 a
 
 
 def recipe(num_envs=24, max_steps=250, n_iters=5, num_epochs=30, minibatch_size=400, on_batch=None):
-    """The README snippet; ``on_batch(tensordict_data, losses, episode_reward_mean)`` is the test's hook."""
+    """The snippet of docs/TORCHRL_RECIPE.md; ``on_batch(tensordict_data, losses, episode_reward_mean)`` is the test's hook."""
     frames_per_batch = num_envs * max_steps
     total_frames = frames_per_batch * n_iters
     lr = 3e-4
@@ -137,7 +137,7 @@ def recipe(num_envs=24, max_steps=250, n_iters=5, num_epochs=30, minibatch_size=
         mask = tensordict_data.get(("agents", "mask")).unsqueeze(-1)  # live steps: each agent's end counts once
         episode_reward_mean = tensordict_data.get(("next", "agents", "reward_sum"))[done & mask].mean().item()
         episode_reward_mean_list.append(episode_reward_mean)
-        if on_batch is not None:  # test only (the README prints episode_reward_mean)
+        if on_batch is not None:  # test only (the snippet prints episode_reward_mean)
             on_batch(tensordict_data, losses, episode_reward_mean)
     collector.shutdown()
     return episode_reward_mean_list

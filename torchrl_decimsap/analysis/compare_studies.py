@@ -95,9 +95,11 @@ def compare_lines(studies: dict[str, dict[str, list[Run]]], reference: str = "in
     (n1, s1), (n2, s2) = studies.items()
     methods = [m for m in s1 if m in s2]
     lines = [f"# {n1} against {n2}", "", f"Methods in both: {', '.join(methods) or 'none'}; finished runs only.", ""]
-    stats = {(n, measure): interval_estimates({m: v for m, v in ((m, _finals(rs, key)) for m, rs in s.items()) if v.size},
-                                              reps=reps)
-             for n, s in studies.items() for measure, key in MEASURE_KEYS.items()}
+    def intervals(methods: dict[str, list[Run]], key: str) -> dict:
+        values = {m: _finals(rs, key) for m, rs in methods.items()}
+        return interval_estimates({m: v for m, v in values.items() if v.size}, reps=reps)
+
+    stats = {(n, measure): intervals(s, key) for n, s in studies.items() for measure, key in MEASURE_KEYS.items()}
     head = " | ".join(f"{measure} {n}" for measure in MEASURE_KEYS for n in (n1, n2))
     lines += ["Final values, IQM [95 % CI] (seeds):", "", f"| method | {head} |", "|---|" + "---|" * 4]
     for m in methods:

@@ -220,7 +220,8 @@ def _nan_roles(table: dict | None) -> dict | None:
     if table is None:
         return None
     nan = lambda rows: [[float("nan") if v is None else v for v in row] for row in rows]  # noqa: E731
-    return {**table, "goals": {g: {k: nan(v) if k in ("success", "same_landmark", "preference", "length", "length_success") else v
+    cells = ("success", "same_landmark", "preference", "length", "length_success")
+    return {**table, "goals": {g: {k: nan(v) if k in cells else v
                                    for k, v in t.items()} for g, t in table["goals"].items()}}
 
 

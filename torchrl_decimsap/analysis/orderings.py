@@ -5,8 +5,8 @@ The project's rule for claims (README, "Results"): an ordering between two metho
 overlap; otherwise the pair is "not separated at N seeds". :func:`ordering` applies the rule to two rows of
 :func:`.report.method_table`, in our measure (``eval/reward_normalized``), in the authors' (SPEC 6,
 ``eval/reward_normalized_authors``) and in training alignment; :func:`ordering_lines` writes a row per pair of
-finished methods, beside the paper's means where it has a number for both (SPEC 8; the paper gives no intervals, so its column is its
-means only). A verdict needs :data:`MIN_SEEDS` seeds of each method. How strong it is depends on the seeds: at 3
+finished methods, beside the paper's means where it has a number for both (SPEC 8; the paper gives no intervals,
+so its column is its means only). A verdict needs :data:`MIN_SEEDS` seeds of each method. How strong it is depends on the seeds: at 3
 and 4 seeds the bootstrap interval of the IQM is the range of the values, so two methods are ordered when their
 seeds' ranges do not overlap, which two methods of one and the same distribution do with probability
 2 / C(2n, n): 0.10 at 3 + 3 seeds, 0.03 at 4 + 4, 0.008 at 5 + 5 (:func:`chance_of_separation`), with no
@@ -47,8 +47,9 @@ def chance_of_separation(n: int) -> float:
 
 def ordering(a: str, row_a: dict, b: str, row_b: dict, measure: str = "ours", min_seeds: int = MIN_SEEDS) -> str:
     """``a < b`` or ``b < a`` where the two 95 % CIs of the IQM do not overlap (touching intervals overlap),
-    else ``not separated at n_a / n_b seeds``, in ``measure`` (a key of :data:`FINAL_MEASURES`); ``n/a`` where a method has fewer than ``min_seeds`` seeds with the
-    measure, or an interval is missing (NaN: a run without the value)."""
+    else ``not separated at n_a / n_b seeds``, in ``measure`` (a key of :data:`FINAL_MEASURES`); ``n/a`` where a
+    method has fewer than ``min_seeds`` seeds with the measure, or an interval is missing (NaN: a run without the
+    value)."""
     k = FINAL_MEASURES[measure]
     n_a, n_b = row_a[k + "runs"], row_b[k + "runs"]
     if min(n_a, n_b) < min_seeds:

@@ -68,7 +68,8 @@ def role_tables(members: torch.Tensor, landmark: torch.Tensor, success: torch.Te
     same = (landmark[:, 0] == landmark[:, 1]) & (landmark[:, 0] >= 0)
     who, where = members.reshape(-1), landmark.reshape(-1)
     played = torch.zeros(P).index_add_(0, who, torch.ones(len(who)))
-    preference = torch.stack([torch.zeros(P).index_add_(0, who, (where == lm).float()) / played for lm in landmarks], -1)
+    preference = torch.stack([torch.zeros(P).index_add_(0, who, (where == lm).float()) / played
+                              for lm in landmarks], -1)
     out = {"landmarks": list(landmarks), "success": per_pair(success).tolist(),
            "same_landmark": per_pair(same).tolist(), "preference": preference.tolist()}
     if length is not None:
