@@ -27,6 +27,9 @@ def test_an_ordering_only_where_the_intervals_do_not_overlap():
     assert ordering("b", high, "a", low) == "**a < b**"  # the lower one is named first, whichever is given first
     assert ordering("a", _row(0.70, 0.86), "b", high) == "not separated at 3 seeds"  # overlapping
     assert ordering("a", _row(0.70, 0.85), "b", high) == "not separated at 3 seeds"  # touching is not separated
+    # touching as printed (3 decimals) is not separated either: 0.9996 reads 1.000
+    assert ordering("a", _row(0.956, 0.9996), "b", _row(1.0, 1.0)) == "not separated at 3 seeds"
+    assert ordering("a", _row(0.956, 0.9994), "b", _row(1.0, 1.0)) == "**a < b**"  # 0.999 < 1.000
     assert ordering("a", _row(0.70, 0.80, runs=5), "b", high) == "**a < b**"  # 5 against 3 seeds
     assert ordering("a", _row(0.70, 0.80, runs=2), "b", high) == "n/a (2 / 3 seeds; 3 needed)"  # too few seeds
     assert ordering("a", _row(0.70, 0.80, runs=2), "b", high, min_seeds=2) == "**a < b**"

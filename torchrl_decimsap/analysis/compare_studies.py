@@ -28,7 +28,7 @@ import numpy as np
 from scipy.stats import trim_mean
 
 from .aggregates import final
-from .orderings import short_names
+from .orderings import DIGITS, short_names
 from .paper import AUTHORS_KEY, first_reach, steps
 from .runs import Run, by_method, load_runs
 from .statistics import interval_estimates
@@ -64,10 +64,11 @@ def gap_interval(a: np.ndarray, b: np.ndarray, reps: int = 2000, confidence: flo
 
 def _smaller(g1: tuple, g2: tuple, names: tuple[str, str]) -> str:
     """Whether the second study's gap is smaller in size than the first's: stated only where the two intervals do
-    not overlap and lie on the same side of 0 (a gap's size is its distance from 0); else "not separated", or, for
+    not overlap as printed (:data:`.orderings.DIGITS`) and lie on the same side of 0 (a gap's size is its distance from 0); else "not separated", or, for
     separated intervals on different sides of 0 or containing it, "separated, not by size"."""
     if any(x != x for x in (*g1, *g2)):
         return "n/a"
+    g1, g2 = (tuple(round(x, DIGITS) for x in g) for g in (g1, g2))  # as printed
     if not (g1[2] < g2[1] or g2[2] < g1[1]):
         return "not separated"
     if g1[1] > 0 and g2[1] > 0:

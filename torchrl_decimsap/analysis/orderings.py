@@ -28,6 +28,11 @@ from .statistics import interval_estimates
 MIN_SEEDS = 3
 """Seeds of each method below which no ordering is stated (a 1- or 2-seed interval is the values themselves)."""
 
+DIGITS = 3
+"""The intervals are compared as the tables print them, to this many decimals: two intervals that read as
+touching (``[0.956, 1.000]`` against ``[1.000, 1.000]``) are not separated, even where the unrounded ends differ
+(0.9996 against 1)."""
+
 MEASURES = {"ours": "", "authors": "authors_"}
 """A measure's prefix of the keys of a :func:`.report.method_table` row (``iqm_low``, ``authors_iqm_low``...)."""
 
@@ -46,7 +51,8 @@ def chance_of_separation(n: int) -> float:
 
 
 def ordering(a: str, row_a: dict, b: str, row_b: dict, measure: str = "ours", min_seeds: int = MIN_SEEDS) -> str:
-    """``a < b`` or ``b < a`` where the two 95 % CIs of the IQM do not overlap (touching intervals overlap),
+    """``a < b`` or ``b < a`` where the two 95 % CIs of the IQM do not overlap at the printed precision
+    (:data:`DIGITS`; touching intervals overlap),
     else ``not separated at n_a / n_b seeds``, in ``measure`` (a key of :data:`FINAL_MEASURES`); ``n/a`` where a
     method has fewer than ``min_seeds`` seeds with the measure, or an interval is missing (NaN: a run without the
     value)."""
@@ -54,10 +60,10 @@ def ordering(a: str, row_a: dict, b: str, row_b: dict, measure: str = "ours", mi
     n_a, n_b = row_a[k + "runs"], row_b[k + "runs"]
     if min(n_a, n_b) < min_seeds:
         return f"n/a ({n_a} / {n_b} seeds; {min_seeds} needed)"
-    low_a, high_a, low_b, high_b = (row_a[k + "iqm_low"], row_a[k + "iqm_high"], row_b[k + "iqm_low"],
-                                    row_b[k + "iqm_high"])
-    if any(x != x for x in (low_a, high_a, low_b, high_b)):
+    ends = (row_a[k + "iqm_low"], row_a[k + "iqm_high"], row_b[k + "iqm_low"], row_b[k + "iqm_high"])
+    if any(x != x for x in ends):
         return "n/a (a run without the value)"
+    low_a, high_a, low_b, high_b = (round(x, DIGITS) for x in ends)
     if high_a < low_b:
         return f"**{a} < {b}**"
     if high_b < low_a:
