@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Issue 12's studies in the issue's order (a, a', b, c, d, e, e'), each continued from its committed exports by
+# `continue_sweep`: finished runs are skipped, archived ones resumed, the rest started, every run exported as it
+# ends. Run it from the main checkout; training runs in the studies' checkout (commit 4aba32e). Stops at the
+# first study that fails. Interrupted, the same command continues where it stopped.
+#
+#   bash docs/results/continue_studies.sh <studies' checkout> <sweep root> [--dry-run]
+#   e.g. git worktree add ../decimsap_study 4aba32e
+#        bash docs/results/continue_studies.sh ../decimsap_study /scratch/studies
+#
+# Regenerate a study's report after its runs: python -m torchrl_decimsap.analysis.report docs/results/<study>/
+#   --out docs/results/<study>.md   (and commit the exports at once: run directories do not survive a move).
+set -euo pipefail
+code=${1:?the studies checkout (git worktree at commit 4aba32e)}
+root=${2:?a folder for the sweep directories}
+dry=${3:-}
+py=${PYTHON:-python}
+study() {  # study <export folder name> <overrides...>
+  local name=$1; shift
+  mkdir -p "docs/results/$name"
+  echo "== $name: $*"
+  "$py" -m torchrl_decimsap.continue_sweep --exports "docs/results/$name/" --code "$code" --export $dry \
+    "$@" "hydra.sweep.dir=$root/$name" progress=false
+}
+study main_6landmarks experiment=main_6landmarks                                   # a
+study main_6landmarks_b8 experiment=main_6landmarks coordinator=gcg beta=8         # a'
+study cooperative_only experiment=cooperative_only                                 # b
+study beta experiment=beta                                                         # c
+study messages experiment=messages                                                 # d
+study main_3landmarks experiment=main_3landmarks                                   # e
+study both_goals_ctde experiment=both_goals_ctde                                   # e'
+study recurrent experiment=recurrent
+study learning_progress experiment=learning_progress
