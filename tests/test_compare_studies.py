@@ -38,6 +38,9 @@ def test_which_gap_is_smaller_only_where_the_intervals_separate():
     assert _smaller((-0.4, -0.5, -0.3), (-0.1, -0.2, -0.05), names) == "**smaller in three**"  # below the reference
     assert _smaller((0.4, 0.3, 0.5), (-0.1, -0.2, 0.0), names) == "separated, not by size"
     assert _smaller((0.4, 0.3, 0.5), (float("nan"),) * 3, names) == "n/a"
+    assert _smaller((0.3, 0.3, 0.4996), (0.55, 0.5, 0.6), names) == "not separated"  # 0.4996 prints 0.500
+    assert _smaller((-0.1, -0.2, -0.05), (-0.4, -0.5, -0.3), names) == "**larger in three**"  # further below
+    assert _smaller((0.4, 0.3, 0.5), (0.1, 0.05, 0.2), names, seeds=2) == "n/a (2 seeds; 3 needed)"
 
 
 def test_two_studies_side_by_side():
@@ -51,15 +54,28 @@ def test_two_studies_side_by_side():
              "centralized": [_run("three", "centralized", s, fast(1.0)) for s in range(3)]}
     lines = compare_lines({"six": six, "three": three}, reps=300)
     text = "\n".join(lines)
-    assert "Methods in both: independent, gcg" in text and "centralized" not in text  # only the shared methods
+    assert "Methods in both: independent, gcg" in text
+    assert not any(line.startswith("| centralized") for line in lines)  # only the shared methods get rows
     gap = next(line for line in lines if line.startswith("| gcg | +"))
     cells = gap.split(" | ")
     assert cells[1].startswith("+0.650") and cells[2].startswith("+0.050") and cells[3] == "**smaller in three**"
-    assert cells[4:] == ["n/a", "n/a", "n/a |"]  # no authors' measure logged
+    assert cells[4:] == ["n/a", "n/a", "n/a (0 seeds; 3 needed) |"]  # no authors' measure logged
     reach = [line for line in lines if line.startswith("| ")][-2:]
     assert reach[0] == ("| independent | > 5,000 (seed 0: never, seed 1: never, seed 2: never) | 500 (seed 0: 500, "
                         "seed 1: 500, seed 2: 500) | n/a |")
     assert reach[1].startswith("| gcg | 5,000 (seed 0: 5,000") and reach[1].endswith("| 10.0 |")
+    assert "Only in three (left out): centralized." in text
+
+
+def test_a_median_beyond_the_runs_is_a_lower_bound():
+    """2 of 4 seeds reach 0.9 at 500 and 600 env steps, 2 never within their 5,000: the median is at least
+    (600 + 5,000) / 2, not the run's length."""
+    from torchrl_decimsap.analysis.compare_studies import _reach_cell
+
+    runs = [_run("s", "gcg", 0, [0.2] * 4 + [0.95] * 46), _run("s", "gcg", 1, [0.2] * 5 + [0.95] * 45),
+            _run("s", "gcg", 2, [0.2] * 50), _run("s", "gcg", 3, [0.2] * 50)]
+    cell, value = _reach_cell(runs, 0.9)
+    assert cell.startswith("> 2,800 (seed 0: 500, seed 1: 600, seed 2: never") and value != value
 
 
 def test_the_command_refuses_a_bad_threshold_before_reading(tmp_path, capsys):

@@ -65,6 +65,7 @@ def test_the_report_lines_from_real_intervals():
               "mixed": [_run(f"m{s}", v, s, "gcg", a) for s, (v, a) in enumerate(((0.29, 0.9), (0.95, 1.0),
                                                                                    (0.6, 0.97)))]}
     table = method_table(groups, reps=200)
+    assert table["low"]["alignment_runs"] == 3 and table["low"]["authors_runs"] == 0  # counted per measure
     table["late"] = {**table["high"], "finished": False}
     lines = ordering_lines(table)
     body = {line.split(" | ")[0][2:]: line for line in lines if line.startswith("| ") and " vs " in line}

@@ -119,7 +119,7 @@ def test_episode_length_by_how_a_pair_holds_its_roles():
     assert role_kind([0.9, 0.1], [0.5, 0.5]) == "flexible" and role_kind([0.5, 0.5], [0.5, 0.5]) == "flexible"
     length = [[nan, 20, 40, 100], [30, nan, 60, 26], [40, 70, nan, 50], [100, 24, 50, nan]]
     table = {"members": 4, "episodes_per_pair": 5, "goals": {"110": {
-        "landmarks": [0, 1], "success": [[nan, 1, 1, 0], [1, nan, 1, 1], [1, 1, nan, 1], [0, 1, 1, nan]],
+        "landmarks": [0, 1], "success": [[nan, 1, 1, 0], [1, nan, 1, 1], [1, 0.25, nan, 1], [0, 1, 1, nan]],
         "same_landmark": [[0.0] * 4] * 4, "preference": [[1.0, 0.0], [0.0, 0.9], [0.5, 0.5], [0.95, 0.0]],
         "length": length, "length_success": [[nan, 20, 40, nan], [30, nan, 40, 26], [30, 50, nan, 50],
                                              [nan, 22, 50, nan]]}}}
@@ -127,15 +127,17 @@ def test_episode_length_by_how_a_pair_holds_its_roles():
     # complementary: 0-1 (25), 1-3 (25); flexible: 0-2 (40), 1-2 (65), 2-3 (50); same: 0-3 (100)
     assert by_kind["complementary"] == (25.0, 2) and by_kind["same"] == (100.0, 1)
     assert by_kind["flexible"] == (pytest.approx(155 / 3), 3)
-    # successful episodes: 0-3 never succeeded (no cell), 1-3 has 24, 0-2 35, 1-2 45
-    assert length_by_role(table, key="length_success") == {"complementary": (24.5, 2), "flexible": (130 / 3, 3),
-                                                           "same": (pytest.approx(float("nan"), nan_ok=True), 0)}
+    # successful episodes: 0-3 never succeeded (no cell), 1-3 has 24, 0-2 35, and 1-2 (40 x 1 + 50 x 0.25) / 1.25
+    # = 42, its order 2-1 weighing a quarter as it succeeded in a quarter of its episodes
+    assert length_by_role(table, key="length_success") == {
+        "complementary": (24.5, 2), "flexible": (pytest.approx(127 / 3), 3),
+        "same": (pytest.approx(float("nan"), nan_ok=True), 0)}
     del table["goals"]["110"]["length"]
     assert all(n == 0 for _, n in length_by_role(table).values())
     table["goals"]["110"]["length"] = length
     run = Run(Path("r0"), {"seed": 3, "population": 4}, [], {}, method="population=4", roles=table)
     assert next(line for line in role_lines({"p": [run]}) if line.startswith("| r0 ")).endswith(
-        "| 25.0 / 24.5 (2) | 51.7 / 43.3 (3) | 100.0 / n/a (1) |")
+        "| 25.0 / 24.5 (2) | 51.7 / 42.3 (3) | 100.0 / n/a (1) |")
 
 
 def test_roles_routes_each_worlds_members_to_its_landmarks(monkeypatch):

@@ -28,7 +28,7 @@ import numpy as np
 from scipy.stats import trim_mean
 
 from .aggregates import final
-from .orderings import DIGITS, short_names
+from .orderings import DIGITS, MIN_SEEDS, short_names
 from .paper import AUTHORS_KEY, first_reach, steps
 from .runs import Run, by_method, load_runs
 from .statistics import interval_estimates
@@ -62,10 +62,14 @@ def gap_interval(a: np.ndarray, b: np.ndarray, reps: int = 2000, confidence: flo
     return float(iqm(a) - iqm(b)), float(low), float(high)
 
 
-def _smaller(g1: tuple, g2: tuple, names: tuple[str, str]) -> str:
-    """Whether the second study's gap is smaller in size than the first's: stated only where the two intervals do
-    not overlap as printed (:data:`.orderings.DIGITS`) and lie on the same side of 0 (a gap's size is its distance from 0); else "not separated", or, for
-    separated intervals on different sides of 0 or containing it, "separated, not by size"."""
+def _smaller(g1: tuple, g2: tuple, names: tuple[str, str], seeds: int = MIN_SEEDS) -> str:
+    """Whether the second study's gap is smaller in size than the first's: stated only with at least
+    :data:`.orderings.MIN_SEEDS` seeds in each of the four groups (``seeds``: the fewest), where the two intervals
+    do not overlap as printed (:data:`.orderings.DIGITS`) and lie on the same side of 0 (a gap's size is its
+    distance from 0); else "not separated", or, for separated intervals on different sides of 0 or containing it,
+    "separated, not by size"."""
+    if seeds < MIN_SEEDS:
+        return f"n/a ({seeds} seeds; {MIN_SEEDS} needed)"
     if any(x != x for x in (*g1, *g2)):
         return "n/a"
     g1, g2 = (tuple(round(x, DIGITS) for x in g) for g in (g1, g2))  # as printed
@@ -81,11 +85,10 @@ def _smaller(g1: tuple, g2: tuple, names: tuple[str, str]) -> str:
 def _reach_cell(runs: list[Run], threshold: float) -> tuple[str, float]:
     """``median (per seed)`` of the env steps at which each run first reaches ``threshold`` in our measure."""
     reached = [(r.config.get("seed"), first_reach(r, threshold, "eval/reward_normalized")[0], r.frames) for r in runs]
-    values = [f if f is not None else float("inf") for _, f, _ in reached]
-    median = float(np.median(values))
+    median = float(np.median([f if f is not None else float("inf") for _, f, _ in reached]))
     bound = median == float("inf")
-    if bound:  # at least half never reach it: the median is beyond the runs
-        median = float(max(frames for _, _, frames in reached))
+    if bound:  # at least half never reach it: a lower bound, each of those counted at its run's end
+        median = float(np.median([f if f is not None else frames for _, f, frames in reached]))
     seeds = ", ".join(f"seed {s}: {steps(f) if f is not None else 'never'}" for s, f, _ in reached)
     return f"{'> ' if bound else ''}{steps(median)} ({seeds})", (float("nan") if bound else median)
 
@@ -95,7 +98,14 @@ def compare_lines(studies: dict[str, dict[str, list[Run]]], reference: str = "in
     """Markdown: the three tables of the module's docstring for two studies (``{study name: finished_methods}``)."""
     (n1, s1), (n2, s2) = studies.items()
     methods = [m for m in s1 if m in s2]
-    lines = [f"# {n1} against {n2}", "", f"Methods in both: {', '.join(methods) or 'none'}; finished runs only.", ""]
+    lines = [f"# {n1} against {n2}", "", f"Methods in both: {', '.join(methods) or 'none'}; finished runs only."]
+    for n, s in studies.items():
+        alone = [m for m in s if m not in methods]
+        if alone:
+            lines.append(f"Only in {n} (left out): {', '.join(alone)}.")
+    if reference not in methods:
+        lines.append(f"No gaps table: the reference method {reference!r} is not in both studies (--reference).")
+    lines.append("")
     def intervals(methods: dict[str, list[Run]], key: str) -> dict:
         values = {m: _finals(rs, key) for m, rs in methods.items()}
         return interval_estimates({m: v for m, v in values.items() if v.size}, reps=reps)
@@ -122,11 +132,12 @@ def compare_lines(studies: dict[str, dict[str, list[Run]]], reference: str = "in
             for key in MEASURE_KEYS.values():
                 g = [gap_interval(_finals(s[m], key), _finals(s[reference], key), reps) for s in (s1, s2)]
                 cells += [("n/a" if x[0] != x[0] else f"{x[0]:+.3f} [{x[1]:+.3f}, {x[2]:+.3f}]") for x in g]
-                cells.append(_smaller(g[0], g[1], (n1, n2)))
+                fewest = min(len(_finals(s[x], key)) for s in (s1, s2) for x in (m, reference))
+                cells.append(_smaller(g[0], g[1], (n1, n2), fewest))
             lines.append(f"| {m} | " + " | ".join(cells) + " |")
     lines += ["", f"Training needed: env steps of the first evaluation at or above {threshold} (our measure), median "
-              "over seeds (per seed in brackets; '>': half or more never reach it, so the median is beyond the "
-              f"runs), and the ratio {n1} / {n2} of the medians:", "", f"| method | {n1} | {n2} | ratio |",
+              "over seeds (per seed in brackets; '>': half or more never reach it, so the median is a lower bound, "
+              f"with each of those counted at its run's end), and the ratio {n1} / {n2} of the medians:", "", f"| method | {n1} | {n2} | ratio |",
               "|---|---|---|---|"]
     for m in methods:
         (c1, v1), (c2, v2) = _reach_cell(s1[m], threshold), _reach_cell(s2[m], threshold)

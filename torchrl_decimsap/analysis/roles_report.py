@@ -60,8 +60,9 @@ def role_kind(pref_a: list[float], pref_b: list[float], fixed: float = FIXED) ->
 
 
 def length_by_role(table: dict, fixed: float = FIXED, key: str = "length") -> dict[str, tuple[float, int]]:
-    """Per :data:`ROLE_KINDS`: the mean episode length (env steps, both slot orders; ``key`` ``"length"``: every
-    episode, ``"length_success"``: the successful ones) over the (pair, goal) cells of that kind that have one,
+    """Per :data:`ROLE_KINDS`: the mean episode length (env steps, over the episodes of both slot orders; ``key``
+    ``"length"``: every episode, ``"length_success"``: the successful ones, each slot order weighted by its
+    successes) over the (pair, goal) cells of that kind that have one,
     and how many cells; ``(nan, 0)`` for a kind without cells, and every kind so when the table has no lengths (a
     ``roles.json`` written before they were measured). The test of a hypothesis from the population
     study: that pairs without complementary fixed roles settle who takes which landmark during the episode, and
@@ -73,9 +74,12 @@ def length_by_role(table: dict, fixed: float = FIXED, key: str = "length") -> di
             continue
         for a in range(len(pref)):
             for b in range(a + 1, len(pref)):
-                values = [v for v in (length[a][b], length[b][a]) if v == v]
-                if values:
-                    cells[role_kind(pref[a], pref[b], fixed)].append(sum(values) / len(values))
+                # both orders play the same number of episodes: weigh by the episodes counted (their successes)
+                weight = {(i, j): (t["success"][i][j] if key == "length_success" else 1.0) for i, j in ((a, b), (b, a))}
+                pairs = [(length[i][j], weight[i, j]) for i, j in ((a, b), (b, a)) if length[i][j] == length[i][j]]
+                total = sum(w for _, w in pairs)
+                if pairs and total > 0:
+                    cells[role_kind(pref[a], pref[b], fixed)].append(sum(v * w for v, w in pairs) / total)
     return {k: (sum(v) / len(v) if v else float("nan"), len(v)) for k, v in cells.items()}
 
 
