@@ -16,7 +16,8 @@ has a number for the method, SPEC 8 and :mod:`.paper`, that number and the env s
 reaches it), the pairs of methods whose intervals separate in either measure (:mod:`.orderings`), a row per run
 (:mod:`.per_run`), the code commits the runs were made with, the evaluation and training curves per method (and
 those of the authors' measure), specialization per method, the co-evolution of alignment
-and reward per cooperative goal (gcg and independent), and the gcg matrices early / middle / end for every seed (``--matrix-seeds`` picks some). ``--where
+and reward per cooperative goal (gcg and independent), the gcg matrices early / middle / end for every seed (``--matrix-seeds`` picks some), and
+each gcg run's misread goals at the end by what they pay (:mod:`.misreadings`). ``--where
 FIELD=VALUE`` keeps only the matching runs (e.g. one beta of a sweep over schedules and betas).
 """
 
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .authors_speed import authors_speed_lines  # noqa: E402
+from .misreadings import misreading_lines  # noqa: E402
 from .orderings import ordering_lines, over_time_lines  # noqa: E402
 from .per_run import per_run_lines  # noqa: E402
 from .roles_report import role_lines  # noqa: E402
@@ -226,6 +228,7 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
     lines += authors_speed_lines(groups)
     lines += population_lines(groups) + lexicon_growth_lines(groups) + cross_play_lines(groups, figures)
     lines += role_lines(groups)
+    lines += misreading_lines(runs)
     lines += ["", "Over time (mean over seeds; alignment averaged over the last 10 iterations before each point, "
               "evaluation the last one):", "", *over_time_table(groups)]
     curves = plot_method_curves(groups, figures / "curves.png")
