@@ -2,7 +2,8 @@
 misreading pays (issue 12, item 4; the game: SPEC.md section 4, paper section 4.3).
 
 A goal ``g`` is *misread* for a (leader, follower) pair when the leader's best message for ``g`` is decoded by
-the follower's best goal for that message as another goal ``g'`` (:meth:`~..coordination.game.GoalCoordinationGame.decoded`).
+the follower's best goal for that message as another goal ``g'``
+(:meth:`~..coordination.game.GoalCoordinationGame.decoded`).
 The agents maximise only their own rewards (SPEC 4), so whether a misreading can last depends on what it pays
 each of them against aligning. Read from the goals' landmarks, with goal-conditioned policies that reach their own
 goal's landmarks (an individual goal is achieved when any agent touches its landmark; a cooperative goal when
@@ -124,7 +125,8 @@ def run_goal_space(config: dict) -> GoalSpace:
 
 
 def run_misreadings(run) -> tuple[int, int, list[dict], float] | None:
-    """``(env steps, matrix owners, misreadings, greedy alignment)`` of a gcg run's last snapshot (:func:`.aggregates.snapshots`); None for a run
+    """``(env steps, matrix owners, misreadings, greedy alignment)`` of a gcg run's last snapshot
+    (:func:`.aggregates.snapshots`); None for a run
     without one (another strategy, or no snapshot yet)."""
     from .aggregates import snapshots
 
