@@ -149,10 +149,13 @@ def measured(run) -> float:
 EXAMPLES = 4
 """Misreadings listed per run in the report (the rest are counted)."""
 
+SHOWN_FIRST = ("risky follower", "timid follower", "costly", "unrewarded", "neutral")
+"""The order of the listed examples: the misreadings that lower alignment first, the neutral ones last."""
+
 
 def misreading_lines(runs: list) -> list[str]:
     """The report's table "Misread goals at the end" over the gcg runs: per run the misread (goal, leader,
-    follower) cells by kind, and the first :data:`EXAMPLES` of them (kinds other than ``unrewarded`` first)."""
+    follower) cells by kind, and the first :data:`EXAMPLES` of them (in the order of :data:`SHOWN_FIRST`)."""
     rows = [(r, found) for r in runs if (found := run_misreadings(r)) is not None]
     if not rows:
         return []
@@ -171,7 +174,7 @@ def misreading_lines(runs: list) -> list[str]:
     for r, (frames, n, found, greedy) in rows:
         gs = run_goal_space(r.config)
         counts = kind_counts(found)
-        shown = sorted(found, key=lambda f: f["kind"] == "unrewarded")[:EXAMPLES]
+        shown = sorted(found, key=lambda f: SHOWN_FIRST.index(f["kind"]))[:EXAMPLES]
         more = f"; {len(found) - len(shown)} more" if len(found) > len(shown) else ""
         lines.append(f"| {r.name} | {frames / 1e6:.1f} M | {n * (n - 1) * gs.n_goals} | {len(found)} | "
                      + " | ".join(str(counts[k]) for k in KINDS) + f" | {greedy:.3f} / {measured(r):.3f} | "
