@@ -166,3 +166,29 @@ def test_roles_routes_each_worlds_members_to_its_landmarks(monkeypatch):
         assert same[1, 2] == same[2, 1] == 1.0 and same[0, 1] == same[2, 0] == 0.0
         assert success[0, 2] == success[1, 0] == 1.0 and success[1, 2] == 0.0
         assert t["length"][2][1] == 21.0 and t["length"][1][2] == 12.0  # each pair's own episodes
+
+
+def test_roles_of_a_pair_without_a_population(monkeypatch):
+    """population=None: the two agents are members 0 and 1 in their own slots; with both scripted onto the goal's
+    second landmark the pair (0, 1) fails every goal with the same fixed role, and (1, 0) was never played."""
+    import torchrl_decimsap.training.roles as roles_module
+    from torchrl_decimsap.hydra_config import compose_config
+    from torchrl_decimsap.training import build
+
+    def scripted(env, policy, max_steps, goal_hot):
+        assert type(env.transform).__name__ == "GoalConditioning"  # no FixedMembers appended
+        second = goal_hot[0, 0].nonzero().flatten()[1]
+        landmark = torch.full((env.batch_size[0], 2), int(second))
+        return landmark, torch.zeros(env.batch_size[0], dtype=torch.bool), torch.full((env.batch_size[0],), 10.0)
+
+    monkeypatch.setattr(roles_module, "_play", scripted)
+    cfg = compose_config(["env.num_envs=4", "env.max_steps=10", "model.hidden=8", "logger=none", "progress=false",
+                          "collector.workers=0", "coordinator=gcg"])
+    table = roles_module.roles(cfg, build(cfg), episodes=3)
+    assert table["members"] == 2 and sorted(table["goals"]) == ["011", "101", "110"]
+    for t in table["goals"].values():
+        assert t["preference"] == [[0.0, 1.0], [0.0, 1.0]]
+        assert t["success"][0][1] == 0.0 and t["same_landmark"][0][1] == 1.0
+        assert t["success"][1][0] != t["success"][1][0]  # NaN: agent 1 never plays slot 0
+    assert [(g, a, b) for g, a, b, _, _ in failing_pairs(table)] == [("110", 0, 1), ("101", 0, 1), ("011", 0, 1)]
+    assert fixed_role_cells(table) == {("110", 0, 1), ("101", 0, 1), ("011", 0, 1)}

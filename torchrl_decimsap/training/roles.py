@@ -1,4 +1,5 @@
-"""Roles in the cooperative goals of a trained population (issue 13): which member takes which landmark.
+"""Roles in the cooperative goals of a trained population (issue 13), or of a trained pair: which member takes
+which landmark.
 
 A cooperative goal of two landmarks is reached when the two agents stand on them, one on each (SPEC 2). Which
 agent takes which landmark is a convention, as arbitrary as the lexicon's messages, and with a population it has
@@ -81,13 +82,15 @@ def role_tables(members: torch.Tensor, landmark: torch.Tensor, success: torch.Te
 
 def roles(cfg: TrainConfig, c: Components, episodes: int | None = None) -> dict:
     """``{"members", "episodes_per_pair", "goals": {goal name: role_tables}}`` for every cooperative goal of two
-    landmarks. Two slots only."""
+    landmarks. Two slots only. Without a population (``population=None``) the two agents are members 0 and 1
+    and play in their own slots only: the pair (0, 1) is measured, (1, 0) is NaN."""
     P, e = cfg.population, cfg.env
-    if P is None or e.n_agents != 2:
-        raise ValueError(f"roles need a population and 2 agents; got population={P}, env.n_agents={e.n_agents}")
+    if e.n_agents != 2:
+        raise ValueError(f"roles need 2 agents; got env.n_agents={e.n_agents}")
     episodes = episodes or cfg.eval_episodes
     gs = c.goal_space
-    pairs = ordered_groups(P, 2, cap=P * (P - 1))
+    pairs = torch.tensor([[0, 1]]) if P is None else ordered_groups(P, 2, cap=P * (P - 1))
+    population, P = P is not None, P or 2
     members = pairs.repeat_interleave(episodes, 0)  # [W, 2]
     seed = stream_seed(cfg.seed, "evaluation")
     mode = ExplorationType.DETERMINISTIC if cfg.eval_deterministic else ExplorationType.RANDOM
@@ -104,7 +107,8 @@ def roles(cfg: TrainConfig, c: Components, episodes: int | None = None) -> dict:
                                 device=cfg.device, seed=seed + g)
             env = TransformedEnv(base, GoalConditioning(gs, goals=goals.clone(),
                                                         observe_other_goals=c.coordinator.observe_other_goals))
-            env.append_transform(FixedMembers(members, P))
+            if population:
+                env.append_transform(FixedMembers(members, P))
             goal_hot = gs.multi_hot(goals).bool()
             landmark, success, length = _play(env, c.actor, base.max_steps, goal_hot)
             out["goals"][gs.names[g]] = role_tables(members, landmark, success, hot.nonzero().flatten().tolist(), P,
@@ -156,9 +160,8 @@ def main(argv: list[str] | None = None) -> None:
     from .components import load_run
 
     cfg = load_config(args.run_dir / "config.yaml")
-    if cfg.population is None or cfg.env.n_agents != 2:
-        parser.error(f"{args.run_dir} has no population of 2-slot groups (population={cfg.population}, "
-                     f"env.n_agents={cfg.env.n_agents}); roles are measured for populations only")
+    if cfg.env.n_agents != 2:
+        parser.error(f"{args.run_dir} has env.n_agents={cfg.env.n_agents}; roles are measured for 2 agents only")
     table = write_roles(args.run_dir, cfg, load_run(args.run_dir), args.episodes)
     for name, t in table["goals"].items():
         pref = ", ".join(f"{m}: {p[0]:.2f}/{p[1]:.2f}" for m, p in enumerate(t["preference"]))
