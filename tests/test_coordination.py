@@ -200,3 +200,31 @@ def test_bad_input():
         make_sampler("curious", 2, 21)
     with pytest.raises(ValueError, match=r"eps must be in \[0, 1\]"):
         make_sampler("learning_progress", 2, 21, eps=2.0)
+
+
+def test_initial_values_are_a_no_op_under_the_decay_and_optimistic_with_keep_unvisited():
+    """Beyond the paper (issue 12 item 4): every cell starting at v. Under the authors' rule every cell, with data
+    or without, moves as C <- (1 - alpha) C + alpha * mean, so a uniform start only adds a uniform constant, which
+    the softmaxes ignore: the very same play. With keep_unvisited a cell keeps v until its owner plays it."""
+    gs = GoalSpace(3, beta=2.0)
+    assert play(gs, updates=6, episodes=200, seed=3, initial_value=1.0) == play(gs, updates=6, episodes=200, seed=3)
+    games = [make_strategy("gcg", gs, 2, initial_value=v) for v in (0.0, 1.0)]
+    sampler, gens = UniformSampler(2, gs.n_goals), [torch.Generator().manual_seed(0) for _ in games]
+    for game, gen in zip(games, gens):
+        a = game.assign(100, sampler, gen)
+        game.update(TensorDict({"goal_index": a.goal_index, "message": a.message, "is_leader": a.is_leader,
+                                "episode_reward": torch.rand(a.goal_index.shape, generator=gen)},
+                               batch_size=a.goal_index.shape), gen)
+    shift = games[1].matrices - games[0].matrices
+    assert shift.max() - shift.min() < 1e-5 and shift.mean() == pytest.approx(0.9 ** 16, rel=1e-4)  # 4 x 4 updates
+    keep = make_strategy("gcg", gs, 2, initial_value=1.0, keep_unvisited=True)
+    episodes = TensorDict({"goal_index": torch.tensor([[0, 3]]), "message": torch.tensor([[5, 5]]),
+                           "is_leader": torch.tensor([[True, False]]), "episode_reward": torch.tensor([[0.5, 0.0]])},
+                          batch_size=[1, 2])
+    keep.update_once(episodes)
+    played = torch.zeros_like(keep.matrices, dtype=torch.bool)
+    played[0, 0, 5] = played[1, 3, 5] = True
+    assert (keep.matrices[~played] == 1.0).all()
+    assert keep.matrices[0, 0, 5] == pytest.approx(0.95) and keep.matrices[1, 3, 5] == pytest.approx(0.9)
+    with pytest.raises(ValueError, match="initial_value must be a finite number"):
+        make_strategy("gcg", gs, 2, initial_value=float("nan"))

@@ -22,12 +22,19 @@ only from the episodes it played: an update over a group of episodes changes the
 played one of them (their cells without data decaying as above) and leaves the others' as they are. The game's measures then run over every ordered pair of members, and the
 lexicon's sharedness says how far one convention has spread through the population (:meth:`lexicon`).
 
+Beyond the paper (an option, off by default): ``initial_value`` starts every cell at that value instead of 0.
+Above every reward (e.g. 1 with ``keep_unvisited=True``) it is optimistic: a cell keeps its value until its
+owner plays it, so the softmax tries every message and every reading before it settles (a game that keeps
+exploring, issue 12 item 4). With the authors' decay (``keep_unvisited=False``) the optimism fades from the cells
+without data at ``(1 - alpha)`` per update, i.e. within the first few batches.
+
 With M smaller than the number of goals some goals cannot get a message of their own and the game can
 deadlock below full alignment (SPEC 8: M = 21 with 21 goals already does).
 """
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 
@@ -56,6 +63,7 @@ class GoalCoordinationGame(CoordinationStrategy):
         groups, epochs: the split schedule's groups per epoch and epochs (default 4 x 4, as the default PPO's
             4 minibatches x 4 epochs).
         n_members: with a population, its size (one matrix per member); ``None``: one matrix per agent.
+        initial_value: every cell's value at the start (default 0, the paper's; beyond the paper, see above).
     """
 
     def __init__(
@@ -70,6 +78,7 @@ class GoalCoordinationGame(CoordinationStrategy):
         groups: int = 4,
         epochs: int = 4,
         n_members: int | None = None,
+        initial_value: float = 0.0,
     ):
         super().__init__(goal_space, n_agents, n_members)
         if int(messages) != messages or messages < 1:
@@ -82,6 +91,8 @@ class GoalCoordinationGame(CoordinationStrategy):
             raise ValueError(f"gcg: unknown schedule {schedule!r}; allowed: {list(SCHEDULES)}")
         if int(groups) != groups or groups < 1 or int(epochs) != epochs or epochs < 1:
             raise ValueError(f"gcg: groups and epochs must be integers >= 1, got {groups} and {epochs}")
+        if not math.isfinite(initial_value):
+            raise ValueError(f"gcg: initial_value must be a finite number, got {initial_value}")
         if n_agents < 2:
             raise ValueError(f"gcg needs at least 2 agents (a leader and a follower), got {n_agents}")
         if messages < goal_space.n_goals:
@@ -93,7 +104,9 @@ class GoalCoordinationGame(CoordinationStrategy):
         self.messages, self.temperature, self.alpha = int(messages), float(temperature), float(alpha)
         self.keep_unvisited, self.schedule = keep_unvisited, schedule
         self.groups, self.epochs = int(groups), int(epochs)
-        self.register_buffer("matrices", torch.zeros(self.n_members, goal_space.n_goals, self.messages))
+        self.initial_value = float(initial_value)
+        self.register_buffer("matrices", torch.full((self.n_members, goal_space.n_goals, self.messages),
+                                                    self.initial_value))
 
     def assign(self, count: int, sampler: GoalSampler, generator: torch.Generator,
                members: torch.Tensor | None = None) -> Assignment:
@@ -220,6 +233,7 @@ class GcgConfig(StrategyConfig):
     schedule: str = setting("split", choices=SCHEDULES)  # reproduces the paper (docs/RESULTS.md)
     groups: int | None = setting(None, ge=1, optional="the learner's minibatches per epoch")
     epochs: int | None = setting(None, ge=1, optional="the learner's epochs")
+    initial_value: float = 0.0  # beyond the paper: optimistic initial values (with keep_unvisited) keep exploring
 
     def build(self, goal_space, n_agents, learner=None, n_members=None) -> GoalCoordinationGame:
         groups, epochs = self.groups, self.epochs
@@ -227,4 +241,5 @@ class GcgConfig(StrategyConfig):
             groups = groups or max(learner.frames_per_batch // learner.minibatch_size, 1)
             epochs = epochs or learner.epochs
         return GoalCoordinationGame(goal_space, n_agents, self.messages, self.temperature, self.alpha,
-                                    self.keep_unvisited, self.schedule, groups or 4, epochs or 4, n_members=n_members)
+                                    self.keep_unvisited, self.schedule, groups or 4, epochs or 4, n_members=n_members,
+                                    initial_value=self.initial_value)

@@ -10,6 +10,7 @@ learn from those episodes:
     python -m torchrl_decimsap.coordination.standin            # the tables in docs/COORDINATION.md
     python -m torchrl_decimsap.coordination.standin --schedules --betas 2 --messages 30   # schedules compared
     python -m torchrl_decimsap.coordination.standin --populations 2 4 8 16   # time to a shared lexicon vs P
+    python -m torchrl_decimsap.coordination.standin --exploring --seeds 10 --updates 40 --betas 2 4  # optimism
 
 With a population (:func:`play_population`) every episode's agents are drawn from ``P`` members
 (:class:`~torchrl_decimsap.population.MemberDraw`), each with its own matrix, and the record also says how far
@@ -85,6 +86,14 @@ SCHEDULE_STUDY = {  # the game's update schedules, and controls that change one 
     "batch, keep unvisited": {"schedule": "batch", "keep_unvisited": True},
 }
 
+EXPLORING_STUDY = {  # beyond the paper: optimistic initial values (issue 12 item 4), against the paper's rule
+    "paper: 0, decay": {},
+    "0, keep unvisited": {"keep_unvisited": True},
+    "optimistic 1, decay": {"initial_value": 1.0},
+    "optimistic 1, keep unvisited": {"initial_value": 1.0, "keep_unvisited": True},
+    "optimistic 2, keep unvisited": {"initial_value": 2.0, "keep_unvisited": True},
+}
+
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m torchrl_decimsap.coordination.standin", description=__doc__,
@@ -97,6 +106,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--messages", type=int, nargs="+", default=[21, 30, 40])
     parser.add_argument("--keep-unvisited", action="store_true")
     parser.add_argument("--schedules", action="store_true", help="compare the update schedules (SCHEDULE_STUDY)")
+    parser.add_argument("--exploring", action="store_true",
+                        help="optimistic initial values against the paper's rule (EXPLORING_STUDY; beyond the paper)")
     parser.add_argument("--populations", type=int, nargs="+", default=None,
                         help="population sizes: updates until the lexicon is shared, cooperative goals only")
     args = parser.parse_args(argv)
@@ -115,10 +126,10 @@ def main(argv: list[str] | None = None) -> None:
                               "final_shared_lexicon": [round(run[-1]["shared_lexicon"], 3) for run in runs]}),
                   flush=True)
         return
-    if args.schedules:
+    if args.schedules or args.exploring:
         for beta in args.betas:
             space = GoalSpace(args.landmarks, beta=beta)
-            for name, kwargs in SCHEDULE_STUDY.items():
+            for name, kwargs in (EXPLORING_STUDY if args.exploring else SCHEDULE_STUDY).items():
                 runs = [play(space, updates=args.updates, episodes=args.episodes, seed=s, messages=args.messages[0],
                              **kwargs) for s in range(args.seeds)]
                 finals = [r[-1] for r in runs]
