@@ -152,3 +152,28 @@ def test_the_sweep_continues_elsewhere_without_training_finished_runs_again(stud
     (exports_copy / "2_gcg_s2.run.json.gz").unlink()
     jobs = cs.continue_sweep(sweep_overrides(sweep_dir), exports_copy, export=True, python="false")
     assert jobs[2].action == "skip" and load_export(exports_copy / "2_gcg_s2.run.json.gz").finished
+
+
+def test_a_job_finished_meanwhile_by_another_process_is_skipped_at_its_turn(study, exports_copy, tmp_path,
+                                                                           composed_once, monkeypatch):
+    """The plan says "start" for seed 2; while seed 1 runs, another process finishes seed 2 in the sweep
+    directory: at its turn seed 2 is planned again and skipped (started again, its run_dir would be refused)."""
+    sweep_dir = tmp_path / "second_machine"
+    ran = []
+
+    class Meanwhile:
+        def __init__(self, command, cwd=None):
+            ran.append(next(c for c in command if c.startswith("seed=")))
+            if ran[-1] == "seed=1":  # "another process" trains seed 2 as the sweep would
+                train(compose_config([*TINY, *BUDGET, "seed=2", f"run_dir={sweep_dir / '2_gcg_s2'}"]))
+
+        def wait(self):
+            return 0
+
+    import subprocess
+    from types import SimpleNamespace
+
+    monkeypatch.setattr(cs, "subprocess", SimpleNamespace(run=subprocess.run, Popen=Meanwhile))  # composing runs
+    jobs = cs.continue_sweep(sweep_overrides(sweep_dir), exports_copy)
+    assert [j.action for j in jobs] == ["skip", "unpack", "start"]  # the first plan
+    assert ran == ["seed=1"]  # seed 2 was not run again

@@ -25,6 +25,8 @@ then run one after the other, each as the single run ``python -m torchrl_decimsa
 run_dir=<sweep dir>/<name> [resume=true]`` in the ``--code`` checkout: the run the sweep's own job makes. A run
 that fails stops the command. ``--export`` exports each run into ``--exports`` as it ends, also when it fails or
 is interrupted (``analysis.export --archive-unfinished``; commit it at once); ``--dry-run`` prints the plan only.
+Each job after the first is planned again at its turn, so a run that another process finished meanwhile in the
+sweep directory is skipped (one that is still running there is not detected: do not run one job twice at once).
 Unlike ``train -m ... resume=true`` in an empty sweep folder, finished runs are not trained again.
 """
 
@@ -182,6 +184,14 @@ def _export(job: Job, exports: Path, prefix: str) -> None:
         export_runs([job.run_dir], exports, prefix=prefix, archive=True)
 
 
+def _replanned(job: Job, overrides: list[str], exports: Path, code, prefix: str) -> Job:
+    """``job`` as the plan reads it now (another process may have finished or started it since the first plan)."""
+    now = next(j for j in plan_jobs(overrides, exports, code, prefix) if j.name == job.name)
+    if now.action != job.action:
+        print(f"{now.action:7s} {now.name}: {now.why} (planned: {job.action})", flush=True)
+    return now
+
+
 def continue_sweep(overrides: list[str], exports: str | Path, code: str | Path | None = None,
                    export: bool = False, dry_run: bool = False, prefix: str = "",
                    python: str = sys.executable) -> list[Job]:
@@ -192,7 +202,9 @@ def continue_sweep(overrides: list[str], exports: str | Path, code: str | Path |
         print(f"{job.action:7s} {job.name}: {job.why}", flush=True)
     if dry_run:
         return jobs
-    for job in jobs:
+    for i, job in enumerate(jobs):
+        if i:  # planned again at its turn: a run finished meanwhile by another process is skipped, not refused
+            job = _replanned(job, overrides, exports, code, prefix)
         if job.action == "skip":
             if export and job.export_after:
                 _export(job, exports, prefix)
