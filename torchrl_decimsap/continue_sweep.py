@@ -25,7 +25,7 @@ then run one after the other, each as the single run ``python -m torchrl_decimsa
 run_dir=<sweep dir>/<name> [resume=true]`` in the ``--code`` checkout: the run the sweep's own job makes. A run
 that fails stops the command. ``--export`` exports each run into ``--exports`` as it ends, also when it fails or
 is interrupted (``analysis.export --archive-unfinished``; commit it at once); ``--dry-run`` prints the plan only.
-Each job after the first is planned again at its turn, so a run that another process finished meanwhile in the
+Each job to run after another one ran is planned again at its turn, so a run that another process finished meanwhile in the
 sweep directory is skipped (one that is still running there is not detected: do not run one job twice at once).
 Unlike ``train -m ... resume=true`` in an empty sweep folder, finished runs are not trained again.
 """
@@ -202,9 +202,10 @@ def continue_sweep(overrides: list[str], exports: str | Path, code: str | Path |
         print(f"{job.action:7s} {job.name}: {job.why}", flush=True)
     if dry_run:
         return jobs
-    for i, job in enumerate(jobs):
-        if i:  # planned again at its turn: a run finished meanwhile by another process is skipped, not refused
-            job = _replanned(job, overrides, exports, code, prefix)
+    ran = False
+    for job in jobs:
+        if ran and job.action != "skip":  # planned again at its turn: a run that another process finished
+            job = _replanned(job, overrides, exports, code, prefix)  # meanwhile is skipped, not refused
         if job.action == "skip":
             if export and job.export_after:
                 _export(job, exports, prefix)
@@ -212,6 +213,7 @@ def continue_sweep(overrides: list[str], exports: str | Path, code: str | Path |
         if job.action == "unpack":
             unpack(job, exports / ARCHIVES / f"{prefix}{job.name}.tar.gz")
         print(f"run     {job.name}: {' '.join(job.command(python)[1:])}", flush=True)
+        ran = True
         child = subprocess.Popen(job.command(python), cwd=code)
         try:
             returncode = child.wait()
