@@ -96,7 +96,8 @@ def role_lines(groups: dict[str, list[Run]]) -> list[str]:
     if not runs:
         return []
     lines = ["", f"Roles in the cooperative goals (`roles.json`, `python -m torchrl_decimsap.training.roles <run>`): "
-             f"each cooperative goal handed to both agents, per pair of members; a pair fails a goal below {FAILING} "
+             f"each cooperative goal handed to both agents, per pair of members (a run without a population: its "
+             f"two agents, in their own slots); a pair fails a goal below {FAILING} "
              f"success in either slot order; a member holds a fixed role when in at least {FIXED} of its episodes, "
              "with any partner and in either slot, the goal landmark it stood on longest is the same one (a "
              "property of the member, pooled over its partners: the table shows the two together, not that one "
