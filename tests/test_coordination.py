@@ -228,3 +228,16 @@ def test_initial_values_are_a_no_op_under_the_decay_and_optimistic_with_keep_unv
     assert keep.matrices[0, 0, 5] == pytest.approx(0.95) and keep.matrices[1, 3, 5] == pytest.approx(0.9)
     with pytest.raises(ValueError, match="initial_value must be a finite number"):
         make_strategy("gcg", gs, 2, initial_value=float("nan"))
+
+
+def test_a_branch_of_a_converged_game_at_another_temperature():
+    """standin.branch: the control continues at the paper's T (a branch at that same T is the control exactly);
+    on 6 landmarks with training's ~200 finished episodes per batch, T = 0.1 loses a converged game's alignment
+    (docs/RESULTS.md, issue 12 item 4)."""
+    from torchrl_decimsap.coordination.standin import branch
+
+    gs = GoalSpace(6, beta=2.0)
+    same = branch(gs, 1 / 30, updates=200, episodes=203, seed=0)
+    assert same["branch"] == same["control"] >= 0.95
+    hot = branch(gs, 0.1, updates=200, episodes=203, seed=0)
+    assert hot["control"] == same["control"] and hot["branch"] < hot["control"] - 0.1

@@ -11,6 +11,7 @@ learn from those episodes:
     python -m torchrl_decimsap.coordination.standin --schedules --betas 2 --messages 30   # schedules compared
     python -m torchrl_decimsap.coordination.standin --populations 2 4 8 16   # time to a shared lexicon vs P
     python -m torchrl_decimsap.coordination.standin --exploring --seeds 10 --updates 40 --betas 2 4  # optimism
+    python -m torchrl_decimsap.coordination.standin --branch-temperature 0.1 --updates 200 --episodes 203 --betas 2
 
 With a population (:func:`play_population`) every episode's agents are drawn from ``P`` members
 (:class:`~torchrl_decimsap.population.MemberDraw`), each with its own matrix, and the record also says how far
@@ -75,6 +76,34 @@ def play_population(goal_space: GoalSpace, population: int, n_agents: int = 2, u
     return out
 
 
+def branch(goal_space: GoalSpace, temperature: float, updates: int = 200, after: int = 25, episodes: int = 500,
+           seed: int = 0) -> dict[str, float]:
+    """The game converged at the paper's temperature for ``updates`` updates, then continued ``after`` updates
+    from the same matrices at the paper's temperature (control) and at ``temperature``: the mean alignment of the
+    last 5 updates of each (as the branches of trained checkpoints in docs/RESULTS.md, issue 12 item 4)."""
+    gen = torch.Generator().manual_seed(seed)
+    game, sampler = make_strategy("gcg", goal_space, 2), UniformSampler(2, goal_space.n_goals)
+    for _ in range(updates):
+        _update(game, goal_space, sampler, gen, episodes)
+    out = {}
+    for name, t in (("control", game.temperature), ("branch", temperature)):
+        copy = make_strategy("gcg", goal_space, 2, temperature=t)
+        copy.matrices.copy_(game.matrices)
+        branch_gen = torch.Generator().manual_seed(seed + 100)
+        tail = [_update(copy, goal_space, sampler, branch_gen, episodes) for _ in range(after)][-5:]
+        out[name] = sum(tail) / len(tail)
+    return out
+
+
+def _update(game, goal_space: GoalSpace, sampler, gen: torch.Generator, episodes: int) -> float:
+    """One update of ``episodes`` stand-in episodes; their alignment."""
+    a = game.assign(episodes, sampler, gen)
+    game.update(TensorDict({"goal_index": a.goal_index, "message": a.message, "is_leader": a.is_leader,
+                            "episode_reward": standin_reward(a.goal_index, goal_space)}, batch_size=a.goal_index.shape),
+                gen)
+    return alignment(a.goal_index, goal_space)
+
+
 SCHEDULE_STUDY = {  # the game's update schedules, and controls that change one thing each
     "batch: 1 update": {"schedule": "batch"},
     "split 4 groups x 4 epochs (default)": {"schedule": "split", "groups": 4, "epochs": 4},
@@ -106,6 +135,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--messages", type=int, nargs="+", default=[21, 30, 40])
     parser.add_argument("--keep-unvisited", action="store_true")
     parser.add_argument("--schedules", action="store_true", help="compare the update schedules (SCHEDULE_STUDY)")
+    parser.add_argument("--branch-temperature", type=float, default=None, metavar="T",
+                        help="converge at the paper's T for --updates updates, then continue 25 updates at T "
+                             "(and at the paper's T, the control), all goals, each beta of --betas")
     parser.add_argument("--exploring", action="store_true",
                         help="optimistic initial values against the paper's rule (EXPLORING_STUDY; beyond the paper)")
     parser.add_argument("--populations", type=int, nargs="+", default=None,
@@ -125,6 +157,15 @@ def main(argv: list[str] | None = None) -> None:
                               "final_alignment": [round(run[-1]["alignment"], 3) for run in runs],
                               "final_shared_lexicon": [round(run[-1]["shared_lexicon"], 3) for run in runs]}),
                   flush=True)
+        return
+    if args.branch_temperature is not None:
+        for beta in args.betas:
+            runs = [branch(GoalSpace(args.landmarks, beta=beta), args.branch_temperature, args.updates,
+                           episodes=args.episodes, seed=s) for s in range(args.seeds)]
+            print(json.dumps({"landmarks": args.landmarks, "beta": beta, "episodes_per_update": args.episodes,
+                              "converged_updates": args.updates, "temperature": args.branch_temperature,
+                              "control": [round(r["control"], 2) for r in runs],
+                              "branch": [round(r["branch"], 2) for r in runs]}), flush=True)
         return
     if args.schedules or args.exploring:
         for beta in args.betas:
