@@ -46,14 +46,7 @@ def play(goal_space: GoalSpace, n_agents: int = 2, updates: int = 20, episodes: 
     gen = torch.Generator().manual_seed(seed)
     game = make_strategy(strategy, goal_space, n_agents, **strategy_kwargs)
     sampler = UniformSampler(n_agents, goal_space.n_goals)
-    out = []
-    for _ in range(updates):
-        a = game.assign(episodes, sampler, gen)
-        reward = standin_reward(a.goal_index, goal_space)
-        game.update(TensorDict({"goal_index": a.goal_index, "message": a.message, "is_leader": a.is_leader,
-                                "episode_reward": reward}, batch_size=a.goal_index.shape), gen)
-        out.append(alignment(a.goal_index, goal_space))
-    return out
+    return [_update(game, goal_space, sampler, gen, episodes) for _ in range(updates)]
 
 
 def play_population(goal_space: GoalSpace, population: int, n_agents: int = 2, updates: int = 20,
