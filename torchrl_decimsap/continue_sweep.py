@@ -25,8 +25,11 @@ then run one after the other, each as the single run ``python -m torchrl_decimsa
 run_dir=<sweep dir>/<name> [resume=true]`` in the ``--code`` checkout: the run the sweep's own job makes. A run
 that fails stops the command. ``--export`` exports each run into ``--exports`` as it ends, also when it fails or
 is interrupted (``analysis.export --archive-unfinished``; commit it at once); ``--dry-run`` prints the plan only.
-Each job to run after another one ran is planned again at its turn, so a run that another process finished meanwhile in the
-sweep directory is skipped (one that is still running there is not detected: do not run one job twice at once).
+Each job is locked while it is unpacked, run and exported (:mod:`~torchrl_decimsap.training.job_lock`, a file
+``<sweep dir>/.<name>.lock``) and planned again once its lock is taken: a job that another ``continue_sweep``
+holds is ``busy`` and passed over (not an error), and one that another process finished meanwhile is skipped. So
+two chains over the same sweep share its jobs (``bash docs/results/continue_studies.sh`` started twice); a run
+started by hand with ``train`` takes no lock (do not run one job twice at once that way).
 Unlike ``train -m ... resume=true`` in an empty sweep folder, finished runs are not trained again.
 """
 
@@ -47,6 +50,7 @@ from omegaconf import OmegaConf
 from .analysis.export import ARCHIVES, SUFFIX, ExportRefused, _identity, export_runs, read_record
 from .analysis.runs import load_run_dir
 from .hydra_config import to_train_config, typed
+from .training import job_lock
 from .training.run_dir import RunRefused, config_differences, plan, run_state
 
 COMPOSE = """
@@ -74,7 +78,7 @@ class Job:
     """The job's own command-line overrides (``hydra.*`` left out: they belong to the sweep)."""
     run_dir: Path
     action: str
-    """``skip``, ``unpack``, ``resume`` or ``start``."""
+    """``skip``, ``busy`` (another process holds its lock), ``unpack``, ``resume`` or ``start``."""
     why: str
     export_after: bool = False
     """A ``skip`` of a complete run directory whose export is missing or behind: ``--export`` exports it."""
@@ -114,6 +118,10 @@ def plan_jobs(overrides: list[str], exports: str | Path, code: str | Path | None
         name = run_dir.name
         own = [o for o in composed["overrides"] if not o.lstrip("+~").startswith("hydra.")]
         export, archive = exports / f"{prefix}{name}{SUFFIX}", exports / ARCHIVES / f"{prefix}{name}.tar.gz"
+        running = job_lock.holder(run_dir)
+        if running is not None:  # its files are another process's, mid-run: not checked now
+            jobs.append(Job(name, own, run_dir, "busy", f"held by {running} ({job_lock.lock_path(run_dir)})"))
+            continue
         state = run_state(run_dir)
         record = read_record(export) if export.exists() else None
         if record is not None:
@@ -192,6 +200,25 @@ def _replanned(job: Job, overrides: list[str], exports: Path, code, prefix: str)
     return now
 
 
+def _run(job: Job, exports: Path, export: bool, prefix: str, python: str, code) -> None:
+    """Unpack (if archived), train and (with ``export``) export one job; its lock is held by the caller."""
+    if job.action == "unpack":
+        unpack(job, exports / ARCHIVES / f"{prefix}{job.name}.tar.gz")
+    print(f"run     {job.name}: {' '.join(job.command(python)[1:])}", flush=True)
+    child = subprocess.Popen(job.command(python), cwd=code)
+    job_lock.add_child(job.run_dir, child.pid)
+    try:
+        returncode = child.wait()
+    except KeyboardInterrupt:  # the child got the same Ctrl-C: let it close its files, then export
+        returncode = child.wait()
+        raise
+    finally:
+        if export:
+            _export(job, exports, prefix)
+    if returncode != 0:
+        raise RunRefused(f"job {job.name} ended with status {returncode}; the jobs after it were not run")
+
+
 def continue_sweep(overrides: list[str], exports: str | Path, code: str | Path | None = None,
                    export: bool = False, dry_run: bool = False, prefix: str = "",
                    python: str = sys.executable) -> list[Job]:
@@ -202,29 +229,23 @@ def continue_sweep(overrides: list[str], exports: str | Path, code: str | Path |
         print(f"{job.action:7s} {job.name}: {job.why}", flush=True)
     if dry_run:
         return jobs
-    ran = False
     for job in jobs:
-        if ran and job.action != "skip":  # planned again at its turn: a run that another process finished
-            job = _replanned(job, overrides, exports, code, prefix)  # meanwhile is skipped, not refused
         if job.action == "skip":
             if export and job.export_after:
                 _export(job, exports, prefix)
             continue
-        if job.action == "unpack":
-            unpack(job, exports / ARCHIVES / f"{prefix}{job.name}.tar.gz")
-        print(f"run     {job.name}: {' '.join(job.command(python)[1:])}", flush=True)
-        ran = True
-        child = subprocess.Popen(job.command(python), cwd=code)
-        try:
-            returncode = child.wait()
-        except KeyboardInterrupt:  # the child got the same Ctrl-C: let it close its files, then export
-            returncode = child.wait()
-            raise
+        if job.action == "busy" or not job_lock.acquire(job.run_dir):
+            print(f"busy    {job.name}: another process runs it; passed over", flush=True)
+            continue
+        try:  # planned again under the lock: another process may have finished or started it since the plan
+            now = _replanned(job, overrides, exports, code, prefix)
+            if now.action == "skip":
+                if export and now.export_after:
+                    _export(now, exports, prefix)
+            else:
+                _run(now, exports, export, prefix, python, code)
         finally:
-            if export:
-                _export(job, exports, prefix)
-        if returncode != 0:
-            raise RunRefused(f"job {job.name} ended with status {returncode}; the jobs after it were not run")
+            job_lock.release(job.run_dir)
     return jobs
 
 

@@ -2,7 +2,8 @@
 # Issue 12's studies in the issue's order (a, a', b, c, d, e, e'), each continued from its committed exports by
 # `continue_sweep`: finished runs are skipped, archived ones resumed, the rest started, every run exported as it
 # ends. Run it from the main checkout; training runs in the studies' checkout (commit 4aba32e). Stops at the
-# first study that fails. Interrupted, the same command continues where it stopped.
+# first study that fails. Interrupted, the same command continues where it stopped. Started twice (two cores),
+# the two chains share the jobs: each job is locked while it runs, and a job the other chain holds is passed over.
 #
 #   bash docs/results/continue_studies.sh <studies' checkout> <sweep root> [--dry-run]
 #   e.g. git worktree add ../decimsap_study 4aba32e
