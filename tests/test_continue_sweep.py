@@ -3,9 +3,10 @@ not trained again, an archived unfinished run resumes from its checkpoint, a job
 comes from the --code checkout's own composition; anything that could replace a better export or mix configs
 refuses the whole command before any job is unpacked or run."""
 
-import json
+import os
 import shutil
-import socket
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -164,9 +165,7 @@ def test_a_job_finished_meanwhile_by_another_process_is_skipped_at_its_turn(stud
     ran = []
 
     class Meanwhile:
-        pid = 2**22 + 1  # no such process
-
-        def __init__(self, command, cwd=None):
+        def __init__(self, command, cwd=None, pass_fds=()):
             ran.append(next(c for c in command if c.startswith("seed=")))
             if ran[-1] == "seed=1":  # "another process" trains seed 2 as the sweep would
                 train(compose_config([*TINY, *BUDGET, "seed=2", f"run_dir={sweep_dir / '2_gcg_s2'}"]))
@@ -174,7 +173,6 @@ def test_a_job_finished_meanwhile_by_another_process_is_skipped_at_its_turn(stud
         def wait(self):
             return 0
 
-    import subprocess
     from types import SimpleNamespace
 
     monkeypatch.setattr(cs, "subprocess", SimpleNamespace(run=subprocess.run, Popen=Meanwhile))  # composing runs
@@ -186,52 +184,63 @@ def test_a_job_finished_meanwhile_by_another_process_is_skipped_at_its_turn(stud
 def test_two_chains_share_the_jobs_and_never_train_one_twice(study, exports_copy, tmp_path, composed_once,
                                                               monkeypatch):
     """While this chain trains seed 1 (its lock held), a second chain over the same sweep passes seed 1 over as
-    busy and takes seed 2; back in the first chain, seed 2 is then planned again under its lock and skipped. A
-    lock whose processes are gone (a chain killed with SIGKILL) is taken over."""
+    busy and takes seed 2; back in the first chain, seed 2 is then planned again under its lock and skipped."""
     from torchrl_decimsap.training import job_lock
 
     sweep_dir = tmp_path / "second_machine"
-    ran, second = [], []
+    ran, second, inherited = [], [], []
 
     class Child:
-        pid = 2**22 + 1  # no such process: the lock stays live through its owner, this test's process
-
-        def __init__(self, command, cwd=None):
+        def __init__(self, command, cwd=None, pass_fds=()):
             seed = next(c for c in command if c.startswith("seed="))
             ran.append(seed)
             run_dir = Path(next(c for c in command if c.startswith("run_dir=")).split("=", 1)[1])
-            if seed == "seed=1":  # another chain starts meanwhile: it must not touch seed 1
-                assert job_lock.lock_path(run_dir).exists()
-                pid = os.getpid
-                monkeypatch.setattr(os, "getpid", lambda: pid() + 10**6)  # the other chain, as another process
-                monkeypatch.setattr(job_lock.os, "kill", lambda p, s: None if p == pid() else os_kill(p, s))
-                second.extend(cs.continue_sweep(sweep_overrides(sweep_dir), exports_copy))
-                monkeypatch.setattr(os, "getpid", pid)
+            inherited.append(list(pass_fds) == [job_lock.descriptor(run_dir)])  # the child holds the lock too
+            if seed == "seed=1":  # another chain starts meanwhile (another process: its own lock registry)
+                with monkeypatch.context() as other:
+                    other.setattr(job_lock, "_held", {})
+                    second.extend(cs.continue_sweep(sweep_overrides(sweep_dir), exports_copy))
             resume = [c for c in command if c == "resume=true"]
             train(compose_config([*TINY, *BUDGET, seed, f"run_dir={run_dir}", *resume]))
 
         def wait(self):
             return 0
 
-    import os
-    import subprocess
     from types import SimpleNamespace
 
-    os_kill = os.kill
     monkeypatch.setattr(cs, "subprocess", SimpleNamespace(run=subprocess.run, Popen=Child))
     jobs = cs.continue_sweep(sweep_overrides(sweep_dir), exports_copy)
     assert [j.action for j in jobs] == ["skip", "unpack", "start"]
     assert [j.action for j in second] == ["skip", "busy", "start"]  # the second chain's plan
-    assert ran == ["seed=1", "seed=2"]  # seed 2 by the second chain; the first skipped it at its turn
+    assert second[1].why.startswith(f"held by process {os.getpid()} on ")
+    assert ran == ["seed=1", "seed=2"] and all(inherited)  # seed 2 by the second chain; the first skipped it
     assert {p.name for p in sweep_dir.iterdir()} == {"1_gcg_s1", "2_gcg_s2"}  # every lock released
     for name in ("1_gcg_s1", "2_gcg_s2"):
         assert read_metrics(sweep_dir / name)[-1]["frames"] == 320
 
-    # a stale lock (its processes gone) does not stop a job; a live one of another process does
-    stale = job_lock.lock_path(sweep_dir / "3_gcg_s3")
-    stale.write_text(json.dumps({"host": socket.gethostname(), "pids": [Child.pid], "since": "yesterday"}))
-    assert job_lock.holder(sweep_dir / "3_gcg_s3") is None and job_lock.acquire(sweep_dir / "3_gcg_s3")
-    job_lock.release(sweep_dir / "3_gcg_s3")
-    assert not stale.exists()
-    stale.write_text(json.dumps({"host": socket.gethostname(), "pids": [os.getppid()], "since": "now"}))
-    assert not job_lock.acquire(sweep_dir / "3_gcg_s3") and "since now" in str(job_lock.holder(sweep_dir / "3_gcg_s3"))
+
+def test_a_jobs_lock_lasts_as_long_as_a_process_holding_it_and_no_longer(tmp_path):
+    """The lock is the kernel's: held while the process that took it (or a child that inherited it) lives,
+    free once it is killed, whatever its file says; a leftover lock file of a dead chain stops nothing."""
+    from torchrl_decimsap.training import job_lock
+
+    run_dir = tmp_path / "sweep" / "3_gcg_s3"
+    job_lock.lock_path(run_dir).parent.mkdir(parents=True)
+    job_lock.lock_path(run_dir).write_text('{"host": "vm", "pid": 1, "since": "yesterday"}')  # a dead chain's
+    assert job_lock.holder(run_dir) is None and job_lock.acquire(run_dir)
+    job_lock.release(run_dir)
+    assert not job_lock.lock_path(run_dir).exists()
+    holding = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; from torchrl_decimsap.training import job_lock; "
+        f"job_lock.acquire({str(run_dir)!r}); print('held', flush=True); time.sleep(60)")],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert holding.stdout.readline().strip() == "held"
+        assert f"process {holding.pid} on" in job_lock.holder(run_dir)
+        assert not job_lock.acquire(run_dir)
+    finally:
+        holding.kill()
+        holding.wait()
+    assert job_lock.lock_path(run_dir).exists()  # killed: its file stays, its lock does not
+    assert job_lock.holder(run_dir) is None and job_lock.acquire(run_dir)
+    job_lock.release(run_dir)

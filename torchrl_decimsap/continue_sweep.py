@@ -25,8 +25,8 @@ then run one after the other, each as the single run ``python -m torchrl_decimsa
 run_dir=<sweep dir>/<name> [resume=true]`` in the ``--code`` checkout: the run the sweep's own job makes. A run
 that fails stops the command. ``--export`` exports each run into ``--exports`` as it ends, also when it fails or
 is interrupted (``analysis.export --archive-unfinished``; commit it at once); ``--dry-run`` prints the plan only.
-Each job is locked while it is unpacked, run and exported (:mod:`~torchrl_decimsap.training.job_lock`, a file
-``<sweep dir>/.<name>.lock``) and planned again once its lock is taken: a job that another ``continue_sweep``
+Each job is locked while it is unpacked, run and exported (:mod:`~torchrl_decimsap.training.job_lock`, a
+``flock`` on ``<sweep dir>/.<name>.lock`` that its training process inherits) and planned again once its lock is taken: a job that another ``continue_sweep``
 holds is ``busy`` and passed over (not an error), and one that another process finished meanwhile is skipped. So
 two chains over the same sweep share its jobs (``bash docs/results/continue_studies.sh`` started twice); a run
 started by hand with ``train`` takes no lock (do not run one job twice at once that way).
@@ -205,8 +205,7 @@ def _run(job: Job, exports: Path, export: bool, prefix: str, python: str, code) 
     if job.action == "unpack":
         unpack(job, exports / ARCHIVES / f"{prefix}{job.name}.tar.gz")
     print(f"run     {job.name}: {' '.join(job.command(python)[1:])}", flush=True)
-    child = subprocess.Popen(job.command(python), cwd=code)
-    job_lock.add_child(job.run_dir, child.pid)
+    child = subprocess.Popen(job.command(python), cwd=code, pass_fds=[job_lock.descriptor(job.run_dir)])
     try:
         returncode = child.wait()
     except KeyboardInterrupt:  # the child got the same Ctrl-C: let it close its files, then export
