@@ -26,10 +26,11 @@ run_dir=<sweep dir>/<name> [resume=true]`` in the ``--code`` checkout: the run t
 that fails stops the command. ``--export`` exports each run into ``--exports`` as it ends, also when it fails or
 is interrupted (``analysis.export --archive-unfinished``; commit it at once); ``--dry-run`` prints the plan only.
 Each job is locked while it is unpacked, run and exported (:mod:`~torchrl_decimsap.training.job_lock`, a
-``flock`` on ``<sweep dir>/.<name>.lock`` that its training process inherits) and planned again once its lock is taken: a job that another ``continue_sweep``
-holds is ``busy`` and passed over (not an error), and one that another process finished meanwhile is skipped. So
-two chains over the same sweep share its jobs (``bash docs/results/continue_studies.sh`` started twice); a run
-started by hand with ``train`` takes no lock (do not run one job twice at once that way).
+``flock`` on ``<sweep dir>/.<name>.lock`` that its training process inherits) and planned again once its lock
+is taken: a job that another ``continue_sweep`` holds is ``busy`` and passed over (not an error), one that
+another process finished meanwhile is skipped, and one whose other chain died is resumed. So two chains over the
+same sweep share its jobs (``bash docs/results/continue_studies.sh`` started twice); a run started by hand with
+``train`` takes no lock (do not run one job twice at once that way).
 Unlike ``train -m ... resume=true`` in an empty sweep folder, finished runs are not trained again.
 """
 
@@ -233,7 +234,7 @@ def continue_sweep(overrides: list[str], exports: str | Path, code: str | Path |
             if export and job.export_after:
                 _export(job, exports, prefix)
             continue
-        if job.action == "busy" or not job_lock.acquire(job.run_dir):
+        if not job_lock.acquire(job.run_dir):  # also tried when planned busy: its holder may have ended since
             print(f"busy    {job.name}: another process runs it; passed over", flush=True)
             continue
         try:  # planned again under the lock: another process may have finished or started it since the plan
