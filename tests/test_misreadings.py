@@ -93,6 +93,26 @@ def test_greedy_alignment_is_the_alignment_the_game_then_plays(seed):
     assert mr.kind_counts(mr.misreadings(game.matrices, gs))["unrewarded"] > 0
 
 
+@pytest.mark.parametrize("beta", [2.0, 8.0])
+def test_played_alignment_is_the_alignment_the_softmax_game_gives_also_where_greedy_is_not(beta):
+    """At beta 8 an individual goal's cells differ by at most 1/8 (3.75 T): its messages are not near-certain,
+    and the alignment the game then hands out is well below the greedy value; the played (softmax) value
+    matches it at both betas, and equals the greedy one as the temperature goes to 0."""
+    gs, gen = GoalSpace(6, beta=beta), torch.Generator().manual_seed(1)
+    game, sampler = make_strategy("gcg", gs, 2), UniformSampler(2, gs.n_goals)
+    for _ in range(30):
+        a = game.assign(500, sampler, gen)
+        game.update(TensorDict({"goal_index": a.goal_index, "message": a.message, "is_leader": a.is_leader,
+                                "episode_reward": standin_reward(a.goal_index, gs)}, batch_size=a.goal_index.shape),
+                    gen)
+    measured = alignment(game.assign(40000, sampler, gen).goal_index, gs)
+    greedy, played = mr.greedy_alignment(game.matrices, gs), mr.played_alignment(game.matrices, gs, game.temperature)
+    assert played == pytest.approx(measured, abs=0.01)
+    if beta == 8.0:
+        assert greedy - measured > 0.1  # where the two differ, the softmax one is the game's
+    assert mr.played_alignment(game.matrices, gs, 1e-4) == pytest.approx(greedy, abs=1e-3)  # ties split
+
+
 def test_the_report_and_the_cli_list_each_gcg_runs_misreadings(tmp_path, capsys):
     report.main([str(SAMPLE), "--out", str(tmp_path / "report.md"), "--reps", "20"])
     text = (tmp_path / "report.md").read_text()
@@ -102,6 +122,7 @@ def test_the_report_and_the_cli_list_each_gcg_runs_misreadings(tmp_path, capsys)
     mr.main([str(SAMPLE / "0_gcg_s0.run.json.gz"), str(SAMPLE / "2_independent_s0.run.json.gz")])
     out = capsys.readouterr().out
     assert "0_gcg_s0 at " in out and "misread cells" in out and "2_independent_s0: no gcg snapshot" in out
+    assert ", played 0." in out or ", played 1." in out
     with pytest.raises(SystemExit) as stop:
         mr.main([str(tmp_path / "missing")])
     assert stop.value.code == 2

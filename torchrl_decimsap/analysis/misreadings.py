@@ -104,6 +104,26 @@ def greedy_alignment(matrices: torch.Tensor, goal_space: GoalSpace) -> float:
     return float((aligned & counted).sum()) / total if total else float("nan")
 
 
+def played_alignment(matrices: torch.Tensor, goal_space: GoalSpace, temperature: float) -> float:
+    """The training alignment that play of ``matrices`` at ``temperature`` gives in expectation, as
+    :func:`greedy_alignment` but with the game's own softmaxes (``m ~ softmax(C_l[g, :] / T)``, the follower's
+    goal ``~ softmax(C_f[:, m] / T)``; SPEC 5) instead of their argmaxes: the pooled share of counted episodes
+    that are aligned. Equal to the greedy value where every choice is near-certain; below it where the values'
+    gaps are small against ``T`` (at beta 8 an individual goal pays 1/8, so its cells differ by at most 0.125,
+    about 3.75 T at T = 1/30, and its messages are not near-certain). NaN without a counted episode."""
+    C = torch.as_tensor(matrices, dtype=torch.float64)
+    p_message = torch.softmax(C / temperature, -1)  # [N, G, M]: owner as leader, its goal's messages
+    p_reading = torch.softmax(C / temperature, -2)  # [N, G, M]: owner as follower, its readings of a message
+    taken = torch.einsum("lgm,fhm->lfgh", p_message, p_reading)  # [L, F, G, G']: P(follower takes h | goal g)
+    coop = goal_space.is_cooperative
+    counted = (coop[:, None] | coop[None, :]).to(C.dtype)  # [G, G']
+    pairs = ~torch.eye(C.shape[0], dtype=torch.bool)
+    taken = taken[pairs]  # [pairs, G, G']
+    total = float((taken * counted).sum())
+    aligned = float((torch.diagonal(taken, dim1=-2, dim2=-1) * torch.diagonal(counted)).sum())
+    return aligned / total if total > 0 else float("nan")
+
+
 def kind_counts(found: list[dict]) -> dict[str, int]:
     """How many misreadings of each kind (every kind of :data:`KINDS`, 0 where none)."""
     return {k: sum(f["kind"] == k for f in found) for k in KINDS}
@@ -124,9 +144,9 @@ def run_goal_space(config: dict) -> GoalSpace:
                      goal_set=env["goal_set"])
 
 
-def run_misreadings(run) -> tuple[int, int, list[dict], float] | None:
-    """``(env steps, matrix owners, misreadings, greedy alignment)`` of a gcg run's last snapshot
-    (:func:`.aggregates.snapshots`); None for a run
+def run_misreadings(run) -> tuple[int, int, list[dict], float, float] | None:
+    """``(env steps, matrix owners, misreadings, greedy alignment, played alignment)`` of a gcg run's last
+    snapshot (:func:`.aggregates.snapshots`; played at the run's ``coordinator.temperature``); None for a run
     without one (another strategy, or no snapshot yet)."""
     from .aggregates import snapshots
 
@@ -136,7 +156,9 @@ def run_misreadings(run) -> tuple[int, int, list[dict], float] | None:
     last = len(record["snapshots"]) - 1
     matrices = torch.as_tensor(record["snapshots"][last])
     gs = run_goal_space(run.config)
-    return int(record["frames"][last]), matrices.shape[0], misreadings(matrices, gs), greedy_alignment(matrices, gs)
+    temperature = float((run.config.get("coordinator") or {}).get("temperature", 1 / 30))
+    return (int(record["frames"][last]), matrices.shape[0], misreadings(matrices, gs), greedy_alignment(matrices, gs),
+            played_alignment(matrices, gs, temperature))
 
 
 def measured(run) -> float:
@@ -167,17 +189,19 @@ def misreading_lines(runs: list) -> list[str]:
              "the follower paid 1/beta instead of 1), costly (someone cannot reach its goal), unrewarded (the "
              "leader's value of its message below 0.01). The follower's values: its running mean reward in the cell "
              "it reads / in the aligned cell. Alignment if greedy: the training alignment that the greedy play of "
-             "these matrices gives (every pair and goal equally often; neutral misreadings do not count in it), "
-             "beside the run's own over its last 20 iterations.", "",
-             "| run | env steps | cells | misread | " + " | ".join(KINDS) + " | alignment if greedy / measured | "
+             "these matrices gives (every pair and goal equally often; neutral misreadings do not count in it); "
+             "played: the same with the game's softmaxes at the run's temperature (below greedy where the values' "
+             "gaps are small against it, as at beta 8); beside the run's own over its last 20 iterations.", "",
+             "| run | env steps | cells | misread | " + " | ".join(KINDS) + " | alignment if greedy / played / "
+             "measured | "
              "examples |", "|---|---|---|---|" + "---|" * len(KINDS) + "---|---|"]
-    for r, (frames, n, found, greedy) in rows:
+    for r, (frames, n, found, greedy, played) in rows:
         gs = run_goal_space(r.config)
         counts = kind_counts(found)
         shown = sorted(found, key=lambda f: SHOWN_FIRST.index(f["kind"]))[:EXAMPLES]
         more = f"; {len(found) - len(shown)} more" if len(found) > len(shown) else ""
         lines.append(f"| {r.name} | {frames / 1e6:.1f} M | {n * (n - 1) * gs.n_goals} | {len(found)} | "
-                     + " | ".join(str(counts[k]) for k in KINDS) + f" | {greedy:.3f} / {measured(r):.3f} | "
+                     + " | ".join(str(counts[k]) for k in KINDS) + f" | {greedy:.3f} / {played:.3f} / {measured(r):.3f} | "
                      + ("; ".join(describe(f) for f in shown) + more if found else "none") + " |")
     return lines
 
@@ -198,10 +222,10 @@ def main(argv: list[str] | None = None) -> None:
         if result is None:
             print(f"{r.name}: no gcg snapshot")
             continue
-        frames, _, found, greedy = result
+        frames, _, found, greedy, played = result
         counts = ", ".join(f"{k} {v}" for k, v in kind_counts(found).items())
         print(f"{r.name} at {frames:,} env steps: {len(found)} misread cells ({counts}); alignment if greedy "
-              f"{greedy:.3f}, measured {measured(r):.3f} (last 20 iterations)")
+              f"{greedy:.3f}, played {played:.3f}, measured {measured(r):.3f} (last 20 iterations)")
         for f in found:
             print(f"  {f['kind']:15s} {describe(f)}")
 
