@@ -50,8 +50,8 @@ def test_a_presets_sweep_folder_is_its_own_so_that_resume_finds_it(preset):
 
 def test_joblib_multirun_and_report(tmp_path):
     tiny = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "algorithm.minibatch_size=16",
-            "algorithm.epochs=1", "total_frames=64", "eval_every=1", "eval_episodes=1", "model.hidden=8",
-            "logger=none", "progress=false"]
+            "algorithm.epochs=1", "total_frames=64", "eval_every=1", "eval_episodes=1", "eval_authors_steps=20",
+            "model.hidden=8", "logger=none", "progress=false"]
     cmd = [sys.executable, "-m", "torchrl_decimsap.train", "-m", "experiment=main_3landmarks",
            "coordinator=gcg,independent", "seed=0,1", f"hydra.sweep.dir={tmp_path}", *tiny]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
