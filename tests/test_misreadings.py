@@ -75,17 +75,23 @@ def test_neutral_misreadings_lower_agreement_but_not_alignment():
         mr.misreadings(C[0], GS3)
 
 
-@pytest.mark.parametrize("seed", [1, 2])
-def test_greedy_alignment_is_the_alignment_the_game_then_plays(seed):
-    """The stand-in game on 6 landmarks settles below full alignment for these seeds (unrewarded cooperative
-    goals); the alignment of the episodes it then hands out is the one its matrices' misreadings give."""
-    gs, gen = GoalSpace(6, beta=2.0), torch.Generator().manual_seed(seed)
+def settled_game(gs: GoalSpace, gen: torch.Generator):
+    """The stand-in game (SPEC 5's rule, rewards from the goals alone) after 30 updates of 500 episodes."""
     game, sampler = make_strategy("gcg", gs, 2), UniformSampler(2, gs.n_goals)
     for _ in range(30):
         a = game.assign(500, sampler, gen)
         game.update(TensorDict({"goal_index": a.goal_index, "message": a.message, "is_leader": a.is_leader,
                                 "episode_reward": standin_reward(a.goal_index, gs)}, batch_size=a.goal_index.shape),
                     gen)
+    return game, sampler
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_greedy_alignment_is_the_alignment_the_game_then_plays(seed):
+    """The stand-in game on 6 landmarks settles below full alignment for these seeds (unrewarded cooperative
+    goals); the alignment of the episodes it then hands out is the one its matrices' misreadings give."""
+    gs, gen = GoalSpace(6, beta=2.0), torch.Generator().manual_seed(seed)
+    game, sampler = settled_game(gs, gen)
     greedy = mr.greedy_alignment(game.matrices, gs)
     assert greedy < 0.95  # a real shortfall, so that the match below means something
     played = alignment(game.assign(20000, sampler, gen).goal_index, gs)
@@ -99,12 +105,7 @@ def test_played_alignment_is_the_alignment_the_softmax_game_gives_also_where_gre
     and the alignment the game then hands out is well below the greedy value; the played (softmax) value
     matches it at both betas, and equals the greedy one as the temperature goes to 0."""
     gs, gen = GoalSpace(6, beta=beta), torch.Generator().manual_seed(1)
-    game, sampler = make_strategy("gcg", gs, 2), UniformSampler(2, gs.n_goals)
-    for _ in range(30):
-        a = game.assign(500, sampler, gen)
-        game.update(TensorDict({"goal_index": a.goal_index, "message": a.message, "is_leader": a.is_leader,
-                                "episode_reward": standin_reward(a.goal_index, gs)}, batch_size=a.goal_index.shape),
-                    gen)
+    game, sampler = settled_game(gs, gen)
     measured = alignment(game.assign(40000, sampler, gen).goal_index, gs)
     greedy, played = mr.greedy_alignment(game.matrices, gs), mr.played_alignment(game.matrices, gs, game.temperature)
     assert played == pytest.approx(measured, abs=0.01)
