@@ -241,3 +241,21 @@ def test_a_branch_of_a_converged_game_at_another_temperature():
     assert same["branch"] == same["control"] >= 0.95
     hot = branch(gs, 0.1, updates=200, episodes=203, seed=0)
     assert hot["control"] == same["control"] and hot["branch"] < hot["control"] - 0.1
+
+
+def test_the_standin_tables_game_temperature_is_the_one_asked_for_and_sets_beta_8s_ceiling(capsys):
+    """``standin --temperatures``: each row plays the game at its temperature. At beta 8 an individual goal pays
+    1/8, so its cells differ by at most 0.125 = 3.75 T at the paper's T = 1/30 and its messages stay noisy: the
+    game alone ends near 0.76 on 6 landmarks (as study a' does in training, RESULTS.md), and a 4x colder game
+    aligns it. A CLI that ignored the temperature would print equal rows."""
+    import json
+
+    from torchrl_decimsap.coordination.standin import main
+
+    main(["--landmarks", "6", "--betas", "8", "--messages", "30", "--updates", "200", "--episodes", "203",
+          "--seeds", "2", "--temperatures", str(1 / 30), str(1 / 120)])
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    paper, cold = [r for r in rows if r["goal_set"] == "all"]
+    assert (paper["temperature"], cold["temperature"]) == (round(1 / 30, 6), round(1 / 120, 6))
+    assert all(0.7 < a < 0.82 for a in paper["last_20_updates"]), paper
+    assert all(a > 0.93 for a in cold["last_20_updates"]), cold

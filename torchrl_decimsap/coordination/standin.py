@@ -12,6 +12,8 @@ learn from those episodes:
     python -m torchrl_decimsap.coordination.standin --populations 2 4 8 16   # time to a shared lexicon vs P
     python -m torchrl_decimsap.coordination.standin --exploring --seeds 10 --updates 40 --betas 2 4  # optimism
     python -m torchrl_decimsap.coordination.standin --branch-temperature 0.1 --updates 200 --episodes 203 --betas 2
+    python -m torchrl_decimsap.coordination.standin --betas 2 8 --messages 30 --updates 200 --episodes 203
+        --temperatures 0.0333 0.0167 0.00833           # (one line) beta against the game's temperature
 
 With a population (:func:`play_population`) every episode's agents are drawn from ``P`` members
 (:class:`~torchrl_decimsap.population.MemberDraw`), each with its own matrix, and the record also says how far
@@ -127,6 +129,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--betas", type=float, nargs="+", default=[2.0, 4.0, 8.0])
     parser.add_argument("--messages", type=int, nargs="+", default=[21, 30, 40])
     parser.add_argument("--keep-unvisited", action="store_true")
+    parser.add_argument("--temperatures", type=float, nargs="+", default=[1 / 30], metavar="T",
+                        help="game temperatures of the all-goals table (default: the paper's 1/30)")
     parser.add_argument("--schedules", action="store_true", help="compare the update schedules (SCHEDULE_STUDY)")
     parser.add_argument("--branch-temperature", type=float, default=None, metavar="T",
                         help="converge at the paper's T for --updates updates, then continue 25 updates at T "
@@ -180,11 +184,14 @@ def main(argv: list[str] | None = None) -> None:
     for beta in args.betas:
         space = GoalSpace(args.landmarks, beta=beta)
         for m in args.messages:
-            runs = [play(space, updates=args.updates, episodes=args.episodes, seed=s, messages=m,
-                         keep_unvisited=args.keep_unvisited) for s in range(args.seeds)]
-            print(json.dumps({"goal_set": "all", "beta": beta, "messages": m,
-                              "final_alignment": [round(r[-1], 3) for r in runs],
-                              "mean": round(sum(r[-1] for r in runs) / len(runs), 3)}))
+            for t in args.temperatures:
+                runs = [play(space, updates=args.updates, episodes=args.episodes, seed=s, messages=m,
+                             keep_unvisited=args.keep_unvisited, temperature=t) for s in range(args.seeds)]
+                last = [sum(r[-20:]) / len(r[-20:]) for r in runs]
+                print(json.dumps({"goal_set": "all", "beta": beta, "messages": m, "temperature": round(t, 6),
+                                  "final_alignment": [round(r[-1], 3) for r in runs],
+                                  "mean": round(sum(r[-1] for r in runs) / len(runs), 3),
+                                  "last_20_updates": [round(a, 3) for a in last]}))
 
 
 if __name__ == "__main__":
