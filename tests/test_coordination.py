@@ -259,3 +259,12 @@ def test_the_standin_tables_game_temperature_is_the_one_asked_for_and_sets_beta_
     assert (paper["temperature"], cold["temperature"]) == (round(1 / 30, 6), round(1 / 120, 6))
     assert all(0.7 < a < 0.82 for a in paper["last_20_updates"]), paper
     assert all(a > 0.93 for a in cold["last_20_updates"]), cold
+
+
+def test_the_standin_refuses_a_temperature_that_is_not_positive_before_playing(capsys):
+    from torchrl_decimsap.coordination.standin import main
+
+    with pytest.raises(SystemExit):
+        main(["--temperatures", "0.03", "0"])
+    captured = capsys.readouterr()
+    assert captured.out == "" and "--temperatures [0.03, 0.0] is not allowed; allowed: numbers > 0" in captured.err

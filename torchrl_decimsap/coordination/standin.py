@@ -140,6 +140,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--populations", type=int, nargs="+", default=None,
                         help="population sizes: updates until the lexicon is shared, cooperative goals only")
     args = parser.parse_args(argv)
+    if not all(t > 0 for t in args.temperatures):
+        parser.error(f"--temperatures {args.temperatures} is not allowed; allowed: numbers > 0")
     import warnings
 
     warnings.simplefilter("ignore")
