@@ -1,6 +1,6 @@
-"""The branch scripts of issue 12 item 4 (docs/results/): handed_intervention.sh, a gcg run continued with every
-goal handed to both agents, then with the game again from the run's own matrices; lr_branch.sh, a run continued
-at another learning rate with its random streams replaced. The source run is never changed."""
+"""The branch script of issue 12 item 4 (docs/results/handed_intervention.sh): a gcg run continued with every
+goal handed to both agents, then with the game again from the run's own matrices. The source run is never changed.
+(Branches that change a knob: ``python -m torchrl_decimsap.branch``, tests/test_branch.py.)"""
 
 import hashlib
 import os
@@ -16,7 +16,6 @@ from torchrl_decimsap.training import train
 from torchrl_decimsap.training.logging import read_metrics
 
 SCRIPT = Path(__file__).parents[1] / "docs" / "results" / "handed_intervention.sh"
-LR_BRANCH = SCRIPT.with_name("lr_branch.sh")
 RUN = [o for o in TINY if not o.startswith(("total_frames", "progress", "env.max_steps"))] + ["seed=1", "env.max_steps=4"]
 
 
@@ -46,20 +45,3 @@ def test_the_goal_is_handed_to_both_then_the_game_resumes_from_the_runs_own_matr
                            capture_output=True, text=True)
     assert again.returncode == 1 and "exists" in again.stderr
 
-
-def test_a_learning_rate_branch_sets_the_rate_where_a_resume_reads_it_and_replaces_the_random_streams(tmp_path):
-    src, out = tmp_path / "src", tmp_path / "lr"
-    train(compose_config([*RUN, "coordinator=gcg", "total_frames=160", f"run_dir={src}"]))
-    before = hashlib.sha256((src / "checkpoint.pt").read_bytes()).hexdigest()
-    env = {**os.environ, "PYTHON": sys.executable, "OMP_NUM_THREADS": "1"}
-    # total_frames at the source's: nothing trained, the edited checkpoint stays as the script wrote it
-    subprocess.run(["bash", str(LR_BRANCH), str(Path.cwd()), str(src), str(out), "0.003", "1", "160", *RUN,
-                    "coordinator=gcg"], check=True, env=env, capture_output=True)
-    old, new = (torch.load(d / "checkpoint.pt", weights_only=False) for d in (src, out))
-    assert [g["lr"] for g in new["optimizer"]["param_groups"]] == [0.003]  # a resume restores the optimizer's lr
-    assert "  lr: 0.003" in (out / "config.yaml").read_text()
-    for key in ("torch", "env", "ppo", "conditioning"):
-        assert not torch.equal(old["rng"][key], new["rng"][key])
-    assert not torch.equal(old["coordinator"]["_extra_state"]["rng"], new["coordinator"]["_extra_state"]["rng"])
-    assert torch.equal(old["coordinator"]["strategy.matrices"], new["coordinator"]["strategy.matrices"])
-    assert hashlib.sha256((src / "checkpoint.pt").read_bytes()).hexdigest() == before

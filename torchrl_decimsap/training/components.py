@@ -128,6 +128,19 @@ def set_rng_state(c: Components, state: dict) -> None:
     c.env.transform[1]._rng.set_state(state["conditioning"])
 
 
+def restore(c: Components, state: dict, lr: float) -> None:
+    """A checkpoint's learned state (networks, optimiser, coordinator) and random streams into freshly built
+    components; raises when they do not fit (other shapes). The optimiser runs at ``lr``, the config's
+    ``algorithm.lr``: a plain resume cannot change it, a branch (:mod:`torchrl_decimsap.branch`) may, and
+    ``load_state_dict`` alone would bring back the checkpoint's rate."""
+    c.learner.load_state_dict(state["learner"])
+    c.learner.optimizer.load_state_dict(state["optimizer"])
+    for group in c.learner.optimizer.param_groups:
+        group["lr"] = lr
+    c.coordinator.load_state_dict(state["coordinator"])
+    set_rng_state(c, state["rng"])
+
+
 def load_policy(run_dir: str | Path, deterministic: bool | None = None):
     """A trained run's policy in one call: the actor of ``run_dir``'s last checkpoint, in eval mode.
 
@@ -159,4 +172,4 @@ def load_run(run_dir: str | Path, num_envs: int | None = 1) -> Components:
     return c
 
 
-__all__ = ["Collection", "Components", "build", "build_collection", "load_policy", "load_run", "rng_state", "set_rng_state"]
+__all__ = ["Collection", "Components", "build", "build_collection", "load_policy", "load_run", "restore", "rng_state", "set_rng_state"]

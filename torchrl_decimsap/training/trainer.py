@@ -41,7 +41,7 @@ from ..measures import training_measures
 from .authors_evaluation import authors_evaluator
 from .checkpoint import load_checkpoint, save_checkpoint
 from .collection import make_collection
-from .components import Components, build, rng_state, set_rng_state
+from .components import Components, build, restore, rng_state
 from .logging import MetricsLog, read_metrics, write_metrics
 from .provenance import record_start
 from .run_dir import CONFIG, SUMMARY, RunRefused, clear_run, find_unfinished_run, plan
@@ -89,10 +89,7 @@ def train(cfg: TrainConfig) -> dict:
     state = load_checkpoint(run_dir) if todo.kind == "resume" else None
     iteration, frames, wall, snapshots = 0, 0, 0.0, {"iteration": [], "frames": [], "snapshots": []}
     if state is not None:
-        c.learner.load_state_dict(state["learner"])
-        c.learner.optimizer.load_state_dict(state["optimizer"])
-        c.coordinator.load_state_dict(state["coordinator"])
-        set_rng_state(c, state["rng"])
+        restore(c, state, cfg.algorithm.lr)
         iteration, frames, wall = state["iteration"], state["frames"], state["wall_time_s"]
         snapshots = state.get("snapshots") or {"iteration": state["matrices"]["iteration"],  # earlier versions
                                                "frames": state["matrices"]["frames"],

@@ -1,0 +1,181 @@
+"""Branches: a run's last checkpoint continued under a changed config, in a new run directory.
+
+    python -m torchrl_decimsap.branch <run dir> <new run dir> key=value [key=value ...] [--reseed K] [--no-train]
+    e.g.  python -m torchrl_decimsap.branch runs/gcg_b8_s0 runs/gcg_b8_s0_T120 \\
+              coordinator.temperature=0.008333 total_frames=46600000
+
+What a knob does to a trained run, without training it again from the start (RESULTS.md, issue 12 item 4: the
+game's temperature against 1/beta, the policies' learning rate). The source is only read. The new directory gets
+its checkpoint, its metrics up to it, its provenance with one more record (``branched_from``: the source, the
+iteration and env steps, the changed keys, ``reseed``) and the changed ``config.yaml``; training then continues
+there as ``resume=true`` would, to the new ``total_frames``, which must exceed the checkpoint's env steps. Given
+again with the same arguments, the command continues an interrupted branch.
+
+Any key may change but those of :data:`FIXED`; a change that the checkpoint's state does not fit (more messages,
+wider networks, another goal space under gcg) is refused, naming it, before anything is written. The optimiser
+runs at the new ``algorithm.lr`` (:func:`~torchrl_decimsap.training.components.restore`). ``--reseed K`` (K > 0)
+replaces every random stream (trainer, env, PPO, goals, the coordinator's, collection workers') by one seeded
+from K, so that branches of one checkpoint are replicates; the default 0 keeps the source's streams.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+from .config import ConfigError, TrainConfig
+from .hydra_config import load_config, to_train_config, typed
+from .training.checkpoint import load_checkpoint, save_checkpoint
+from .training.collection import _from_bytes, _to_bytes
+from .training.components import build, restore
+from .training.provenance import provenance
+from .training.run_dir import CHECKPOINT, CONFIG, METRICS, PROVENANCE, RunRefused, config_differences, run_state
+
+FIXED = {
+    "seed": "a branch continues the source's random streams; --reseed K gives replicates",
+    "coordinator.strategy": "the coordinator's learned state belongs to its strategy",
+    "env.n_agents": "the networks and the goal assignments are per agent",
+    "population": "the networks are per member",
+    "algorithm.name": "the critic's inputs differ between IPPO and MAPPO",
+    "model.name": "the networks differ",
+    "collector.workers": "the checkpoint holds one random stream per collection worker",
+}
+"""Keys a branch may not change, and why."""
+COPIED = (CHECKPOINT, METRICS, "snapshots.pt")
+_GENERATOR_BYTES = torch.Generator().get_state().numel()
+
+
+def branched_config(stored: TrainConfig, overrides: list[str]) -> TrainConfig:
+    """``stored`` with the dotted ``key=value`` overrides, validated; raises :class:`ConfigError`."""
+    bad = [o for o in overrides if "=" not in o or o.startswith(("+", "~"))]
+    if bad:
+        raise ConfigError(f"{', '.join(bad)}: a branch takes key=value overrides of the run's config "
+                          f"(e.g. coordinator.temperature=0.01 algorithm.lr=0.003 total_frames=20000000)")
+    base = OmegaConf.structured(stored)
+    groups = [o for o in overrides if OmegaConf.is_dict(base.get(o.split("=")[0]))]
+    if groups:
+        raise ConfigError(f"{', '.join(groups)}: a branch changes keys of the run's config (e.g. "
+                          f"coordinator.temperature=0.01), not whole groups such as a preset or a strategy")
+    try:
+        merged = OmegaConf.merge(OmegaConf.to_container(base), OmegaConf.from_dotlist(overrides))
+        cfg = to_train_config(typed(merged))
+    except ConfigError:
+        raise
+    except Exception as error:  # an unknown key or a value of the wrong type (OmegaConf's own message)
+        raise ConfigError(f"{' '.join(overrides)}: {str(error).splitlines()[0]}") from None
+    changed = {d.split(":")[0] for d in config_differences(stored, cfg)}
+    fixed = [f"{key} ({FIXED[key]})" for key in FIXED if key in changed]
+    if fixed:
+        raise ConfigError(f"a branch cannot change {'; '.join(fixed)}")
+    return cfg
+
+
+def reseeded(state: dict, k: int) -> dict:
+    """The checkpoint with every generator state replaced by one seeded from ``k`` and its place in the state."""
+    count = 0
+
+    def fresh(x):
+        nonlocal count
+        if isinstance(x, dict):
+            return {key: fresh(v) for key, v in x.items()}
+        if isinstance(x, list):
+            return [fresh(v) for v in x]
+        if isinstance(x, bytes):  # a collection worker's streams
+            return _to_bytes(fresh(_from_bytes(x)))
+        if isinstance(x, torch.Tensor) and x.dtype == torch.uint8 and x.numel() == _GENERATOR_BYTES:
+            count += 1
+            return torch.Generator().manual_seed(1_000_003 * k + count).get_state()
+        return x
+
+    state = {**state, "rng": fresh(state["rng"])}
+    state["coordinator"] = {**state["coordinator"], "_extra_state": fresh(state["coordinator"]["_extra_state"])}
+    return state
+
+
+def _record(src: Path, state: dict, changes: list[str], reseed: int) -> dict:
+    return {"run": str(src.resolve()), "iteration": state["iteration"], "frames": state["frames"],
+            "changes": changes, "reseed": reseed}
+
+
+def _branch_of(out: Path) -> dict | None:
+    path = out / PROVENANCE
+    records = json.loads(path.read_text()) if path.exists() else []
+    return next((r["branched_from"] for r in reversed(records) if "branched_from" in r), None)
+
+
+def branch(src: str | Path, out: str | Path, overrides: list[str], reseed: int = 0, train: bool = True) -> dict:
+    """Make (or continue) the branch of ``src`` in ``out``; returns ``run_dir``, ``branched_from`` and, when
+    trained, the training's ``final`` and ``summary``. Every check runs before anything is written."""
+    src, out = Path(src), Path(out)
+    missing = [name for name in (CONFIG, CHECKPOINT) if not (src / name).is_file()]
+    if missing:
+        raise RunRefused(f"{src} holds no {' or '.join(missing)}: a branch starts from a run directory's last "
+                         f"checkpoint (an export under docs/results/ has none)")
+    if reseed < 0:
+        raise ConfigError(f"--reseed {reseed}: K must be >= 0 (0 keeps the source's random streams)")
+    stored = load_config(src / CONFIG)
+    cfg = branched_config(stored, overrides)
+    cfg.run_dir, cfg.resume, cfg.overwrite = str(out), True, False
+    state = load_checkpoint(src)
+    if cfg.total_frames <= state["frames"]:
+        raise ConfigError(f"total_frames={cfg.total_frames}: a branch trains beyond its checkpoint, at "
+                          f"{state['frames']} env steps of {src}; give total_frames=<more>")
+    record = _record(src, state, config_differences(stored, cfg), reseed)
+    if run_state(out) != "empty" or (out.exists() and any(out.iterdir())):
+        if _branch_of(out) != record:
+            raise RunRefused(f"{out} is not empty and holds no branch of {src} with these changes "
+                             f"({', '.join(record['changes']) or 'none'}, reseed {reseed}); pick another directory")
+    else:
+        if reseed:
+            state = reseeded(state, reseed)
+        try:  # the checkpoint must fit the new config, before anything is written
+            restore(build(cfg), state, cfg.algorithm.lr)
+        except (RuntimeError, KeyError, ValueError) as error:
+            lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+            detail = next((line for line in lines if "size mismatch" in line or not line.endswith("(")), "")
+            raise RunRefused(f"the checkpoint of {src} does not fit the changes ({', '.join(record['changes'])}): "
+                             f"its networks or coordinator have other shapes ({detail[:160]})") from None
+        out.mkdir(parents=True, exist_ok=True)
+        for name in COPIED[1:]:
+            if (src / name).exists():
+                shutil.copy2(src / name, out / name)
+        save_checkpoint(out, state)  # after the metrics: a resume keeps the rows up to the checkpoint
+        records = json.loads((src / PROVENANCE).read_text()) if (src / PROVENANCE).exists() else []
+        (out / PROVENANCE).write_text(json.dumps([*records, {**provenance(), "branched_from": record}], indent=1))
+        (out / CONFIG).write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
+    result = {"run_dir": str(out), "branched_from": record}
+    if train:
+        from .training.trainer import train as run
+
+        result.update(run(cfg))
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m torchrl_decimsap.branch", description=__doc__.split("\n")[0])
+    parser.add_argument("source", help="a run directory (its config.yaml and checkpoint.pt are read)")
+    parser.add_argument("out", help="the branch's run directory (new or empty; or this branch, to continue it)")
+    parser.add_argument("overrides", nargs="*", help="key=value changes of the run's config")
+    parser.add_argument("--reseed", type=int, default=0, metavar="K", help="replace every random stream (K > 0)")
+    parser.add_argument("--no-train", action="store_true", help="write the branch, do not train it")
+    args = parser.parse_args(argv)
+    try:
+        result = branch(args.source, args.out, args.overrides, args.reseed, train=not args.no_train)
+    except ConfigError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    changes = ", ".join(result["branched_from"]["changes"]) or "no change"
+    print(f"{result['run_dir']}: branch of {args.source} at {result['branched_from']['frames']} env steps ({changes})")
+    if result.get("summary"):
+        print(result["summary"])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
