@@ -323,3 +323,16 @@ def test_a_methods_interval_does_not_depend_on_the_methods_beside_it():
     alone = interval_estimates({"a": a}, reps=300)["a"]
     beside = interval_estimates({"z": np.array([0.2, 0.3, 0.9, 0.4]), "a": a}, reps=300)["a"]
     assert (alone["iqm_low"], alone["iqm_high"]) == (beside["iqm_low"], beside["iqm_high"])
+
+
+def test_the_report_says_which_runs_are_branches_of_what():
+    """A branch's rows up to its branch are its source's: the report names the source, env step and changes."""
+    from torchrl_decimsap.analysis.report import branches_lines
+
+    plain = _fake_run("s0", {}, provenance=[{"commit": "a" * 40}])
+    record = {"run": "/x/sweep/4_gcg_s4", "iteration": 5, "frames": 160, "changes": ["algorithm.lr: 0.001 -> 0.003"],
+              "reseed": 1}
+    branched = _fake_run("b0", {}, provenance=[{"commit": "a" * 40}, {"commit": "a" * 40, "branched_from": record}])
+    assert branches_lines([plain]) == []
+    assert branches_lines([plain, branched])[-1] == (
+        "- b0: from 4_gcg_s4 at 160 env steps (algorithm.lr: 0.001 -> 0.003, reseed 1)")

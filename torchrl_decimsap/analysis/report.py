@@ -129,6 +129,20 @@ def first_reach_cell(row: dict) -> str:
     return f"median {'not reached' if median == np.inf else steps(median)} ({per_seed})"
 
 
+def branches_lines(runs: list[Run]) -> list[str]:
+    """Which runs are branches (``python -m torchrl_decimsap.branch``), of what, where and with which changes."""
+    def said(b: dict) -> str:
+        changes = ", ".join(b["changes"]) or "no change"
+        reseed = f", reseed {b['reseed']}" if b.get("reseed") else ""
+        return f"from {Path(b['run']).name} at {b['frames']:,} env steps ({changes}{reseed})"
+
+    branched = [r for r in runs if r.branches]
+    if not branched:
+        return []
+    return ["", "Branches (their rows up to the branch are their source's):", "",
+            *(f"- {r.name}: " + "; then ".join(said(b) for b in r.branches) for r in branched)]
+
+
 def provenance_line(runs: list[Run]) -> str:
     """The code the runs were made with (``provenance.json``: the commit of each start and resume): ``all 3 runs
     at commit 7daae1b`` or the distinct commits with how many runs have a start at each; resumed at another
@@ -219,6 +233,7 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
                   "steps of the first evaluation whose authors' measure is at least the paper's mean, and the median "
                   "over seeds (a seed that never reaches it counts as beyond its run)."]
     lines += ["", provenance_line(runs)]
+    lines += branches_lines(runs)
     if unfinished:
         lines += ["", f"Unfinished runs (reported apart, as `<method>{UNFINISHED}`; their numbers are those at the env "
                   f"steps reached, not at the budget):", ""]

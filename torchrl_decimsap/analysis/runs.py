@@ -117,6 +117,12 @@ class Run:
         return list(dict.fromkeys(r.get("commit") for r in self.provenance if r.get("commit")))
 
     @property
+    def branches(self) -> list[dict]:
+        """The ``branched_from`` records of ``python -m torchrl_decimsap.branch`` (source, env steps, changes), oldest
+        first: the rows up to each are its source's."""
+        return [r["branched_from"] for r in self.provenance if "branched_from" in r]
+
+    @property
     def dirty(self) -> bool | None:
         """Whether any start ran from a modified work tree (None when unknown)."""
         flags = [r.get("dirty") for r in self.provenance if r.get("dirty") is not None]
