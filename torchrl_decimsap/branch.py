@@ -12,8 +12,9 @@ there as ``resume=true`` would, to the new ``total_frames``, which must exceed t
 again with the same arguments, the command continues an interrupted branch.
 
 Any key may change but those of :data:`FIXED`; a change that the checkpoint's state does not fit (more messages,
-wider networks, another goal space under gcg) is refused, naming it, before anything is written. The optimiser
-runs at the new ``algorithm.lr`` (:func:`~torchrl_decimsap.training.components.restore`). ``--reseed K`` (K > 0)
+wider networks, another goal space under gcg) is refused, naming it, before anything is written. The values the
+checkpoint holds itself (the optimiser's ``algorithm.lr``, the loss's coefficients, GAE's gamma and lambda, the
+KL coefficient: :data:`HELD`) are set to the new ones. ``--reseed K`` (K > 0)
 replaces every random stream (trainer, env, PPO, goals, the coordinator's, collection workers') by one seeded
 from K, so that branches of one checkpoint are replicates; the default 0 keeps the source's streams.
 """
@@ -35,7 +36,8 @@ from .training.checkpoint import load_checkpoint, save_checkpoint
 from .training.collection import _from_bytes, _to_bytes
 from .training.components import build, restore
 from .training.provenance import provenance
-from .training.run_dir import CHECKPOINT, CONFIG, METRICS, PROVENANCE, RunRefused, config_differences, run_state
+from .training.logging import read_metrics, write_metrics
+from .training.run_dir import CHECKPOINT, CONFIG, PROVENANCE, RunRefused, config_differences, run_state
 
 FIXED = {
     "seed": "a branch continues the source's random streams; --reseed K gives replicates",
@@ -45,9 +47,15 @@ FIXED = {
     "algorithm.name": "the critic's inputs differ between IPPO and MAPPO",
     "model.name": "the networks differ",
     "collector.workers": "the checkpoint holds one random stream per collection worker",
+    "env.num_envs": "the coordinator keeps state per world",
+    "model.activation": "the trained weights belong to their activation",
 }
 """Keys a branch may not change, and why."""
-COPIED = (CHECKPOINT, METRICS, "snapshots.pt")
+HELD = {"algorithm.kl_coeff": "kl_coeff", "algorithm.entropy_coeff": "loss.entropy_coeff",
+        "algorithm.critic_coeff": "loss.critic_coeff", "algorithm.clip_epsilon": "loss.clip_epsilon",
+        "algorithm.gamma": "loss._value_estimator.gamma", "algorithm.gae_lambda": "loss._value_estimator.lmbda"}
+"""Config keys whose values the learner's saved state holds (a resume restores them): a branch writes its new
+values there (the adaptive KL coefficient only when it is changed)."""
 _GENERATOR_BYTES = torch.Generator().get_state().numel()
 
 
@@ -98,6 +106,17 @@ def reseeded(state: dict, k: int) -> dict:
     return state
 
 
+def with_changes(state: dict, cfg: TrainConfig, changed: set[str]) -> dict:
+    """The checkpoint with the changed knobs that it holds itself set to the config's values."""
+    learner = dict(state["learner"])
+    for key, name in HELD.items():
+        if key in changed:
+            learner[name] = torch.full_like(learner[name], float(getattr(cfg.algorithm, key.split(".")[1])))
+    optimizer = {**state["optimizer"],
+                 "param_groups": [{**g, "lr": cfg.algorithm.lr} for g in state["optimizer"]["param_groups"]]}
+    return {**state, "learner": learner, "optimizer": optimizer}
+
+
 def _record(src: Path, state: dict, changes: list[str], reseed: int) -> dict:
     return {"run": str(src.resolve()), "iteration": state["iteration"], "frames": state["frames"],
             "changes": changes, "reseed": reseed}
@@ -128,33 +147,47 @@ def branch(src: str | Path, out: str | Path, overrides: list[str], reseed: int =
                           f"{state['frames']} env steps of {src}; give total_frames=<more>")
     record = _record(src, state, config_differences(stored, cfg), reseed)
     if run_state(out) != "empty" or (out.exists() and any(out.iterdir())):
-        if _branch_of(out) != record:
+        made = _branch_of(out)
+        same = ("run", "changes", "reseed")  # the source may have trained on since: the branch has its own checkpoint
+        if made is None or any(made.get(k) != record[k] for k in same):
             raise RunRefused(f"{out} is not empty and holds no branch of {src} with these changes "
                              f"({', '.join(record['changes']) or 'none'}, reseed {reseed}); pick another directory")
+        record = made
     else:
-        if reseed:
-            state = reseeded(state, reseed)
+        state = with_changes(reseeded(state, reseed) if reseed else state, cfg,
+                             {d.split(":")[0] for d in record["changes"]})
         try:  # the checkpoint must fit the new config, before anything is written
             restore(build(cfg), state, cfg.algorithm.lr)
         except (RuntimeError, KeyError, ValueError) as error:
             lines = [line.strip() for line in str(error).splitlines() if line.strip()]
-            detail = next((line for line in lines if "size mismatch" in line or not line.endswith("(")), "")
+            detail = next((line for line in lines if any(w in line for w in ("size mismatch", "Missing key",
+                                                                              "Unexpected key"))), lines[0] if lines else "")
             raise RunRefused(f"the checkpoint of {src} does not fit the changes ({', '.join(record['changes'])}): "
                              f"its networks or coordinator have other shapes ({detail[:160]})") from None
-        out.mkdir(parents=True, exist_ok=True)
-        for name in COPIED[1:]:
-            if (src / name).exists():
-                shutil.copy2(src / name, out / name)
-        save_checkpoint(out, state)  # after the metrics: a resume keeps the rows up to the checkpoint
-        records = json.loads((src / PROVENANCE).read_text()) if (src / PROVENANCE).exists() else []
-        (out / PROVENANCE).write_text(json.dumps([*records, {**provenance(), "branched_from": record}], indent=1))
-        (out / CONFIG).write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
+        _write(src, out, state, cfg, record)
     result = {"run_dir": str(out), "branched_from": record}
     if train:
         from .training.trainer import train as run
 
         result.update(run(cfg))
     return result
+
+
+def _write(src: Path, out: Path, state: dict, cfg: TrainConfig, record: dict) -> None:
+    """The branch's directory, made beside ``out`` and moved there whole: a killed branch leaves no half of one."""
+    tmp = out.with_name(f".{out.name}.branching")
+    shutil.rmtree(tmp, ignore_errors=True)  # a killed earlier attempt's (never a run: runs are not named so)
+    tmp.mkdir(parents=True)
+    write_metrics(tmp, [r for r in read_metrics(src) if r["iteration"] <= state["iteration"]])
+    if (src / "snapshots.pt").exists():
+        shutil.copy2(src / "snapshots.pt", tmp / "snapshots.pt")
+    save_checkpoint(tmp, state)
+    records = json.loads((src / PROVENANCE).read_text()) if (src / PROVENANCE).exists() else []
+    (tmp / PROVENANCE).write_text(json.dumps([*records, {**provenance(), "branched_from": record}], indent=1))
+    (tmp / CONFIG).write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
+    if out.exists():
+        out.rmdir()  # empty (checked above)
+    tmp.rename(out)
 
 
 def main(argv: list[str] | None = None) -> int:
