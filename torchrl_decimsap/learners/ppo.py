@@ -127,6 +127,12 @@ class PPOLearner(nn.Module):
         self._minibatch_keys = list(dict.fromkeys(used))
         self.register_buffer("kl_coeff", torch.tensor(float(cfg.kl_coeff)))
 
+    def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
+        """As torch's; a recurrent run's checkpoint from before 2026-12-15 also held the critic a second time
+        under the value estimator (now never registered there), which is dropped."""
+        state_dict = {k: v for k, v in state_dict.items() if not k.startswith("loss._value_estimator.value_network.")}
+        return super().load_state_dict(state_dict, strict=strict, assign=assign)
+
     def learn(self, batch: TensorDictBase, generator: torch.Generator | None = None) -> dict:
         """PPO epochs over ``batch`` (``[B, T]``); ``generator`` draws the minibatch order."""
         cfg = self.cfg
@@ -225,8 +231,8 @@ class PPOLearner(nn.Module):
 def _from_stored_values(estimator):
     """GAE from the values already in the batch (its value network set aside meanwhile)."""
     net = estimator.value_network
-    estimator.value_network = None
-    try:
+    estimator.__dict__["value_network"] = None  # where torchrl keeps it: set as an attribute, torch would register
+    try:  # the network as the estimator's submodule, and every later checkpoint would carry it twice
         yield estimator
     finally:
-        estimator.value_network = net
+        estimator.__dict__["value_network"] = net
