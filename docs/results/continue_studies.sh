@@ -5,9 +5,12 @@
 # first study that fails. Interrupted, the same command continues where it stopped. Started twice (two cores),
 # the two chains share the jobs: each job is locked while it runs, and a job the other chain holds is passed over.
 #
-#   bash docs/results/continue_studies.sh <studies' checkout> <sweep root> [--dry-run]
-#   e.g. git worktree add ../decimsap_study 4aba32e
-#        bash docs/results/continue_studies.sh ../decimsap_study /scratch/studies
+#   [GRU_CODE=<checkout of 1fd9687>] bash docs/results/continue_studies.sh <studies' checkout> <sweep root> [--dry-run]
+#   e.g. git worktree add ../decimsap_study 4aba32e && git worktree add ../decimsap_study_gru 1fd9687
+#        GRU_CODE=../decimsap_study_gru bash docs/results/continue_studies.sh ../decimsap_study /scratch/studies
+#
+# The recurrent study trains in GRU_CODE, a checkout of 1fd9687: 4aba32e with the GRU resume fix only (at 4aba32e
+# a GRU run cannot be resumed); the chain stops before it when GRU_CODE is not set.
 #
 # Regenerate a study's report after its runs: python -m torchrl_decimsap.analysis.report docs/results/<study>/
 #   --out docs/results/<study>.md   (and commit the exports at once: run directories do not survive a move).
@@ -16,11 +19,11 @@ code=${1:?the studies checkout (git worktree at commit 4aba32e)}
 root=${2:?a folder for the sweep directories}
 dry=${3:-}
 py=${PYTHON:-python}
-study() {  # study <export folder name> <overrides...>
+study() {  # study <export folder name> <overrides...>   (trained in $code, or in $study_code when set)
   local name=$1; shift
   mkdir -p "docs/results/$name"
   echo "== $name: $*"
-  "$py" -m torchrl_decimsap.continue_sweep --exports "docs/results/$name/" --code "$code" --export $dry \
+  "$py" -m torchrl_decimsap.continue_sweep --exports "docs/results/$name/" --code "${study_code:-$code}" --export $dry \
     "$@" "hydra.sweep.dir=$root/$name" progress=false
 }
 study main_6landmarks experiment=main_6landmarks                                   # a
@@ -30,5 +33,6 @@ study beta experiment=beta                                                      
 study messages experiment=messages                                                 # d
 study main_3landmarks experiment=main_3landmarks                                   # e
 study both_goals_ctde experiment=both_goals_ctde                                   # e'
-study recurrent experiment=recurrent
+study_code=${GRU_CODE:?set GRU_CODE to a checkout of commit 1fd9687 (the GRU resume fix) for the recurrent study} \
+  study recurrent experiment=recurrent
 study learning_progress experiment=learning_progress
