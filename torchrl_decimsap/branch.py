@@ -37,7 +37,7 @@ from .training.collection import _from_bytes, _to_bytes
 from .training.components import build, restore
 from .training.provenance import provenance
 from .training.logging import read_metrics, write_metrics
-from .training.run_dir import CHECKPOINT, CONFIG, PROVENANCE, RunRefused, config_differences, run_state
+from .training.run_dir import CHECKPOINT, CONFIG, PROVENANCE, RunRefused, config_differences
 
 FIXED = {
     "seed": "a branch continues the source's random streams; --reseed K gives replicates",
@@ -146,7 +146,7 @@ def branch(src: str | Path, out: str | Path, overrides: list[str], reseed: int =
         raise ConfigError(f"total_frames={cfg.total_frames}: a branch trains beyond its checkpoint, at "
                           f"{state['frames']} env steps of {src}; give total_frames=<more>")
     record = _record(src, state, config_differences(stored, cfg), reseed)
-    if run_state(out) != "empty" or (out.exists() and any(out.iterdir())):
+    if out.exists() and any(out.iterdir()):  # a run, a branch, or anything else
         made = _branch_of(out)
         same = ("run", "changes", "reseed")  # the source may have trained on since: the branch has its own checkpoint
         if made is None or any(made.get(k) != record[k] for k in same):
