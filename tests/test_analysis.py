@@ -336,3 +336,24 @@ def test_the_report_says_which_runs_are_branches_of_what():
     assert branches_lines([plain]) == []
     assert branches_lines([plain, branched])[-1] == (
         "- b0: from 4_gcg_s4 at 160 env steps (algorithm.lr: 0.001 -> 0.003, reseed 1)")
+
+
+def test_a_branch_named_as_its_source_is_not_read_as_the_same_run():
+    """A branch copies its source's provenance (first start, seed) and may keep its folder's name: both are read,
+    while one run found twice (its folder and its export) is still read once."""
+    import warnings
+
+    from torchrl_decimsap.analysis.runs import _one_per_run
+
+    start = {"commit": "a" * 40, "time": "2026-12-15T01:00:00", "host": "vm"}
+    source = _fake_run("15_gcg_s3", {}, provenance=[start])
+    record = {"run": "/x/sweep/15_gcg_s3", "iteration": 5, "frames": 160, "changes": ["algorithm.lr: 0.001 -> 0.003"],
+              "reseed": 0}
+    branch = _fake_run("15_gcg_s3", {}, provenance=[start, {**start, "branched_from": record}])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert _one_per_run([source, branch]) == [source, branch]
+    again = _fake_run("15_gcg_s3", {}, provenance=[start, {**start, "branched_from": record}])
+    again.source = "export"
+    with pytest.warns(UserWarning, match="hold the same run"):
+        assert _one_per_run([again, branch, source]) == [branch, source]

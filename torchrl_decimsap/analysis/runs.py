@@ -232,8 +232,10 @@ def load_runs(*roots: str | Path, where: list[str] | None = None) -> list[Run]:
 
 
 def _one_per_run(runs: list[Run]) -> list[Run]:
-    """One record per run: a run found both as a run directory and as an export (the same first start and seed)
-    is kept once, from its run directory (every row)."""
+    """One record per run: a run found both as a run directory and as an export (the same first start, seed, name
+    and branch records) is kept once, from its run directory (every row). A branch shares its source's first start
+    and seed (``python -m torchrl_decimsap.branch`` copies the provenance) and may share its name: its
+    ``branched_from`` records tell the two apart."""
     import warnings
 
     first: dict[tuple, int] = {}
@@ -241,7 +243,8 @@ def _one_per_run(runs: list[Run]) -> list[Run]:
     for i, r in enumerate(runs):
         if not r.provenance:
             continue
-        key = (r.provenance[0].get("time"), r.provenance[0].get("host"), r.config.get("seed"), r.name)
+        key = (r.provenance[0].get("time"), r.provenance[0].get("host"), r.config.get("seed"), r.name,
+               json.dumps(r.branches, sort_keys=True, default=str))
         if key not in first:
             first[key] = i
             continue
