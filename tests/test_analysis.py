@@ -333,9 +333,16 @@ def test_the_report_says_which_runs_are_branches_of_what():
     record = {"run": "/x/sweep/4_gcg_s4", "iteration": 5, "frames": 160, "changes": ["algorithm.lr: 0.001 -> 0.003"],
               "reseed": 1}
     branched = _fake_run("b0", {}, provenance=[{"commit": "a" * 40}, {"commit": "a" * 40, "branched_from": record}])
+    branched.method = "lr=0.003"  # the report names a branch's method by its changed keys
     assert branches_lines([plain]) == []
     assert branches_lines([plain, branched])[-1] == (
         "- b0: from 4_gcg_s4 at 160 env steps (algorithm.lr: 0.001 -> 0.003, reseed 1)")
+    replicate = _fake_run("b1", {}, provenance=[{"commit": "a" * 40}, {"commit": "a" * 40, "branched_from": record}])
+    assert branches_lines([plain, branched])[-1].startswith("- b0: ")  # another method's seed 0: nothing shared
+    replicate.method = "lr=0.003"
+    assert branches_lines([branched, replicate])[-1] == (
+        "- lr=0.003: b0, b1 share seed 0 and are counted as 2 seeds in its intervals, although they share their "
+        "history up to the branch")
 
 
 def test_a_branch_named_as_its_source_is_not_read_as_the_same_run():

@@ -139,8 +139,16 @@ def branches_lines(runs: list[Run]) -> list[str]:
     branched = [r for r in runs if r.branches]
     if not branched:
         return []
-    return ["", "Branches (their rows up to the branch are their source's):", "",
-            *(f"- {r.name}: " + "; then ".join(said(b) for b in r.branches) for r in branched)]
+    lines = ["", "Branches (their rows up to the branch are their source's):", "",
+             *(f"- {r.name}: " + "; then ".join(said(b) for b in r.branches) for r in branched)]
+    shared: dict[tuple, list[str]] = {}
+    for r in runs:
+        shared.setdefault((r.method, r.config.get("seed")), []).append(r.name)
+    for (method, seed), names in shared.items():
+        if len(names) > 1:  # --reseed replicates keep their config's seed and share their history up to the branch
+            lines.append(f"- {method}: {', '.join(names)} share seed {seed} and are counted as {len(names)} seeds "
+                         f"in its intervals, although they share their history up to the branch")
+    return lines
 
 
 def provenance_line(runs: list[Run]) -> str:
