@@ -312,6 +312,11 @@ def test_the_authors_measure_from_the_episode_counts_alone_by_hand():
                           **{f"eval/goal/{g}/authors_episodes": 7 for g in names}})
     last = authors_if_solved(later)
     assert last["frames"] == 100 and last["measure"] == 0.8 and last["if_solved"] == pytest.approx(60 / 45 / 1.5)
+    only_cooperative = run([10, 10, 10, 5, 5, 5], 0.8, 4)
+    only_cooperative.config["env"]["goal_set"] = "cooperative"
+    for g in names[:3]:  # a cooperative-only goal set: no individual goal evaluated
+        del only_cooperative.rows[-1][f"eval/goal/{g}/authors_episodes"]
+    assert authors_speed_lines({"c": [only_cooperative]})[-1].endswith("| n/a | 5 +- 0 |")
     no_counts = Run("n", run([1] * 6, 1.0, 2).config, [{"iteration": 1, "frames": 1}], {}, method="x")
     assert authors_if_solved(no_counts) is None and authors_speed_lines({"x": [no_counts]}) == []
 

@@ -70,6 +70,8 @@ def authors_speed_lines(groups: dict[str, list[Run]]) -> list[str]:
     for m, xs in table.items():
         def cell(key, digits=3, values=None):
             stats = _nan_stats(values if values is not None else [x[key] for x in xs])
+            if math.isnan(stats[0]):
+                return "n/a"  # e.g. episodes per individual goal where the goal set has none
             mean, std = (round(v, digits) + 0.0 for v in stats)  # + 0.0: no "-0.000" from rounding
             return f"{mean:.{digits}f} +- {std:.{digits}f}"
         missed = [x["if_solved"] - x["measure"] for x in xs]
