@@ -125,6 +125,26 @@ def test_export_keeps_the_matrices_at_five_points(sweep, exported):
     assert torch.allclose(loaded["snapshots"][-1], kept["snapshots"][-1], rtol=5e-4, atol=1e-30)
 
 
+def test_a_branch_does_not_overwrite_its_sources_export(sweep, tmp_path):
+    """A reseeded branch keeps its source's first start and config: its branch record tells the two apart, so
+    exported under the source's name into the source's folder it is refused, while it re-exports onto itself."""
+    out = tmp_path / "exports"
+    export_runs([sweep / "0_gcg_s0"], out)
+    source_bytes = (out / "0_gcg_s0.run.json.gz").read_bytes()
+    branch = tmp_path / "branches" / "0_gcg_s0"
+    shutil.copytree(sweep / "0_gcg_s0", branch)
+    provenance = json.loads((branch / "provenance.json").read_text())
+    record = {"run": str(sweep / "0_gcg_s0"), "iteration": 25, "frames": 800, "changes": [], "reseed": 1}
+    (branch / "provenance.json").write_text(json.dumps(provenance + [{**provenance[-1], "branched_from": record}]))
+    with pytest.raises(ExportRefused, match="holds another run"):
+        export_runs([branch], out)
+    assert (out / "0_gcg_s0.run.json.gz").read_bytes() == source_bytes
+    export_runs([branch], tmp_path / "branch_exports")
+    export_runs([branch], tmp_path / "branch_exports")  # its own export again: the same run
+    assert "branches" in read_record(tmp_path / "branch_exports" / "0_gcg_s0.run.json.gz")["identity"]
+    assert "branches" not in read_record(out / "0_gcg_s0.run.json.gz")["identity"]  # older identities unchanged
+
+
 def test_reexport_overwrites_its_own_file_only(sweep, tmp_path):
     export_runs([sweep], tmp_path)
     (tmp_path / "notes.md").write_text("kept")

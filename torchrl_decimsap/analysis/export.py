@@ -104,8 +104,10 @@ def snapshot_points(count: int) -> list[int]:
 
 
 def _identity(run: Run) -> dict | None:
-    """What tells one run from another whatever its path: its first start (time, host) and its config (what a
-    resume may not change: seed included, bookkeeping and ``total_frames`` aside)."""
+    """What tells one run from another whatever its path: its first start (time, host), its config (what a
+    resume may not change: seed included, bookkeeping and ``total_frames`` aside) and, for a branch
+    (``python -m torchrl_decimsap.branch``, which copies its source's first start), its branch records: a branch
+    that changed only free keys or reseeded is not its source."""
     import hashlib
 
     from ..training.run_dir import FREE_KEYS
@@ -116,7 +118,11 @@ def _identity(run: Run) -> dict | None:
     first = run.provenance[0]
     learned = {k: v for k, v in flatten(run.config).items() if k.split(".")[0] not in FREE_KEYS and k != "total_frames"}
     digest = hashlib.sha256(json.dumps(learned, sort_keys=True, default=str).encode()).hexdigest()[:16]
-    return {"started": first.get("time"), "host": first.get("host"), "config": digest}
+    identity = {"started": first.get("time"), "host": first.get("host"), "config": digest}
+    if run.branches:  # only then: the identities of the exports made before branches existed stay as they were
+        identity["branches"] = hashlib.sha256(json.dumps(run.branches, sort_keys=True, default=str).encode()
+                                              ).hexdigest()[:16]
+    return identity
 
 
 def export_record(run: Run, stride: int = STRIDE, name: str | None = None) -> dict:
