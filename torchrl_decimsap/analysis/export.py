@@ -120,8 +120,7 @@ def _identity(run: Run) -> dict | None:
     digest = hashlib.sha256(json.dumps(learned, sort_keys=True, default=str).encode()).hexdigest()[:16]
     identity = {"started": first.get("time"), "host": first.get("host"), "config": digest}
     if run.branches:  # only then: the identities of the exports made before branches existed stay as they were
-        identity["branches"] = hashlib.sha256(json.dumps(run.branches, sort_keys=True, default=str).encode()
-                                              ).hexdigest()[:16]
+        identity["branches"] = hashlib.sha256(run.branches_key.encode()).hexdigest()[:16]
     return identity
 
 

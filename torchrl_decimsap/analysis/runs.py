@@ -123,6 +123,12 @@ class Run:
         return [r["branched_from"] for r in self.provenance if "branched_from" in r]
 
     @property
+    def branches_key(self) -> str:
+        """The branch records as one canonical string ("[]" for a run that is no branch): what tells a branch from
+        its source, which shares its first start and seed (:func:`_one_per_run`, :func:`.export._identity`)."""
+        return json.dumps(self.branches, sort_keys=True, default=str)
+
+    @property
     def dirty(self) -> bool | None:
         """Whether any start ran from a modified work tree (None when unknown)."""
         flags = [r.get("dirty") for r in self.provenance if r.get("dirty") is not None]
@@ -244,7 +250,7 @@ def _one_per_run(runs: list[Run]) -> list[Run]:
         if not r.provenance:
             continue
         key = (r.provenance[0].get("time"), r.provenance[0].get("host"), r.config.get("seed"), r.name,
-               json.dumps(r.branches, sort_keys=True, default=str))
+               r.branches_key)
         if key not in first:
             first[key] = i
             continue
