@@ -5,7 +5,9 @@ A test of the game's mechanics, not of training: in training, alignment co-evolv
 learn from those episodes:
 
 - ``cooperative``: cooperative goals only; every agent gets 1 when all agents hold the same goal, else 0;
-- ``all``: all goals; an individual goal pays a sure 1/beta, a cooperative goal 1 when all agents share it.
+- ``all``: all goals; an individual goal pays a sure 1/beta, a cooperative goal 1 when all agents share it;
+- ``all`` with ``--reward solved``: SPEC 3's touch rule for policies that solve every goal with fixed roles
+  (:func:`solved_reward`), under which a misread message can pay more than an aligned one (the risky follower).
 
     python -m torchrl_decimsap.coordination.standin            # the tables in docs/COORDINATION.md
     python -m torchrl_decimsap.coordination.standin --schedules --betas 2 --messages 30   # schedules compared
@@ -14,6 +16,8 @@ learn from those episodes:
     python -m torchrl_decimsap.coordination.standin --branch-temperature 0.1 --updates 200 --episodes 203 --betas 2
     python -m torchrl_decimsap.coordination.standin --betas 2 8 --messages 30 --updates 200 --episodes 203
         --temperatures 0.0333 0.0167 0.00833           # (one line) beta against the game's temperature
+    python -m torchrl_decimsap.coordination.standin --landmarks 3 --betas 1 2 4 8 --messages 30 --updates 200
+        --episodes 200 --seeds 10 --reward solved      # (one line) the risky follower's payoffs, the game alone
 
 With a population (:func:`play_population`) every episode's agents are drawn from ``P`` members
 (:class:`~torchrl_decimsap.population.MemberDraw`), each with its own matrix, and the record also says how far
@@ -42,13 +46,47 @@ def standin_reward(goal_index: torch.Tensor, goal_space: GoalSpace) -> torch.Ten
     return torch.where(coop, shared.float(), goal_space.reward(goal_index))
 
 
+def solved_reward(goal_index: torch.Tensor, goal_space: GoalSpace, roles: torch.Tensor | None = None) -> torch.Tensor:
+    """``[E, N]``: SPEC 3's reward for policies that have learned every goal with fixed roles (a model, not the env).
+
+    Each agent touches one landmark of its goal: its only one for an individual goal; for a cooperative goal the
+    ``(i + roles[goal]) % size``-th (0 by default), i.e. complementary fixed roles when both hold the goal (the
+    trained pairs' specialization is 1.0, RESULTS.md). A finished agent keeps touching (SPEC 2), so SPEC 3's
+    achievement rule (:meth:`GoalSpace.achieved_by`) decides who is paid: a follower that reads a leader's
+    individual "100" as "110" and holds the role of landmark 1 is paid 1 where reading it right pays 0.5 (the
+    paper's "risky follower").
+    """
+    held = goal_space.goals[goal_index]  # [E, N, L]
+    size = held.sum(-1).long()  # [E, N]
+    agent = torch.arange(goal_index.shape[-1])
+    offset = roles[goal_index] if roles is not None else torch.zeros_like(goal_index)
+    rank = (agent + offset) % size  # which of the goal's landmarks each agent takes
+    touches = held * (held.cumsum(-1) == (rank + 1).unsqueeze(-1))
+    return goal_space.achieved_by(goal_index, touches > 0).float() * goal_space.reward(goal_index)
+
+
+REWARDS = {"standin": standin_reward, "solved": solved_reward}
+
+
 def play(goal_space: GoalSpace, n_agents: int = 2, updates: int = 20, episodes: int = 500, seed: int = 0,
-         strategy: str = "gcg", **strategy_kwargs) -> list[float]:
-    """Alignment of the episodes of each update."""
+         strategy: str = "gcg", reward: str = "standin", coop_ramp: int = 0, **strategy_kwargs) -> list[float]:
+    """Alignment of the episodes of each update (:func:`play_game` without the game)."""
+    return play_game(goal_space, n_agents, updates, episodes, seed, strategy, reward, coop_ramp, **strategy_kwargs)[0]
+
+
+def play_game(goal_space: GoalSpace, n_agents: int = 2, updates: int = 20, episodes: int = 500, seed: int = 0,
+              strategy: str = "gcg", reward: str = "standin", coop_ramp: int = 0, **strategy_kwargs):
+    """``(alignment of each update, the strategy at the end)``. ``reward``: a key of :data:`REWARDS`;
+    ``coop_ramp`` > 0 pays a cooperative goal's reward only with probability min(1, (update + 1) / coop_ramp), a
+    crude stand-in for policies that learn the cooperative goals later than the individual ones."""
     gen = torch.Generator().manual_seed(seed)
     game = make_strategy(strategy, goal_space, n_agents, **strategy_kwargs)
     sampler = UniformSampler(n_agents, goal_space.n_goals)
-    return [_update(game, goal_space, sampler, gen, episodes) for _ in range(updates)]
+    if reward == "solved":  # each cooperative goal's roles drawn once per seed, as training's pairs learn their own
+        roles = torch.randint(0, n_agents, (goal_space.n_goals,), generator=gen)
+        reward = lambda goal_index, space: solved_reward(goal_index, space, roles)  # noqa: E731
+    return [_update(game, goal_space, sampler, gen, episodes, reward,
+                    min(1.0, (u + 1) / coop_ramp) if coop_ramp > 0 else 1.0) for u in range(updates)], game
 
 
 def play_population(goal_space: GoalSpace, population: int, n_agents: int = 2, updates: int = 20,
@@ -90,12 +128,19 @@ def branch(goal_space: GoalSpace, temperature: float, updates: int = 200, after:
     return out
 
 
-def _update(game, goal_space: GoalSpace, sampler, gen: torch.Generator, episodes: int) -> float:
-    """One update of ``episodes`` stand-in episodes; their alignment."""
+def _update(game, goal_space: GoalSpace, sampler, gen: torch.Generator, episodes: int, reward="standin",
+            coop_success: float = 1.0) -> float:
+    """One update of ``episodes`` stand-in episodes; their alignment. ``reward``: a key of :data:`REWARDS` or a
+    function ``(goal_index, goal_space) -> [E, N]``."""
+    if not callable(reward) and reward not in REWARDS:
+        raise ValueError(f"reward {reward!r} is not allowed; allowed: {sorted(REWARDS)}")
     a = game.assign(episodes, sampler, gen)
+    paid = (reward if callable(reward) else REWARDS[reward])(a.goal_index, goal_space)
+    if coop_success < 1.0:
+        missed = goal_space.is_cooperative[a.goal_index] & (torch.rand(paid.shape, generator=gen) >= coop_success)
+        paid = paid.masked_fill(missed, 0.0)
     game.update(TensorDict({"goal_index": a.goal_index, "message": a.message, "is_leader": a.is_leader,
-                            "episode_reward": standin_reward(a.goal_index, goal_space)}, batch_size=a.goal_index.shape),
-                gen)
+                            "episode_reward": paid}, batch_size=a.goal_index.shape), gen)
     return alignment(a.goal_index, goal_space)
 
 
@@ -131,6 +176,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--keep-unvisited", action="store_true")
     parser.add_argument("--temperatures", type=float, nargs="+", default=[1 / 30], metavar="T",
                         help="game temperatures of the all-goals table (default: the paper's 1/30)")
+    parser.add_argument("--reward", choices=sorted(REWARDS), default="standin",
+                        help="the all-goals table's reward: 'standin' (a cooperative goal pays only when shared) or "
+                             "'solved' (SPEC 3's rule for policies that solve every goal: the risky follower pays)")
+    parser.add_argument("--coop-ramp", type=int, default=0, metavar="U",
+                        help="the all-goals table: a cooperative goal pays with probability min(1, update / U) "
+                             "(policies that learn cooperative goals late); 0: from the start")
     parser.add_argument("--schedules", action="store_true", help="compare the update schedules (SCHEDULE_STUDY)")
     parser.add_argument("--branch-temperature", type=float, default=None, metavar="T",
                         help="converge at the paper's T for --updates updates, then continue 25 updates at T "
@@ -142,7 +193,11 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     if not all(t > 0 for t in args.temperatures):
         parser.error(f"--temperatures {args.temperatures} is not allowed; allowed: numbers > 0")
+    if args.coop_ramp < 0:
+        parser.error(f"--coop-ramp {args.coop_ramp} is not allowed; allowed: 0 (off) or a number of updates > 0")
     import warnings
+
+    from ..analysis.misreadings import kind_counts, misreadings  # the analysis reads the game, not the reverse
 
     warnings.simplefilter("ignore")
     if args.populations:
@@ -187,10 +242,17 @@ def main(argv: list[str] | None = None) -> None:
         space = GoalSpace(args.landmarks, beta=beta)
         for m in args.messages:
             for t in args.temperatures:
-                runs = [play(space, updates=args.updates, episodes=args.episodes, seed=s, messages=m,
-                             keep_unvisited=args.keep_unvisited, temperature=t) for s in range(args.seeds)]
+                played = [play_game(space, updates=args.updates, episodes=args.episodes, seed=s, messages=m,
+                                    keep_unvisited=args.keep_unvisited, temperature=t, reward=args.reward,
+                                    coop_ramp=args.coop_ramp) for s in range(args.seeds)]
+                runs = [r for r, _ in played]
                 last = [sum(r[-20:]) / len(r[-20:]) for r in runs]
+                kinds = {}  # the end matrices' misread (goal, leader) cells by kind, summed over the seeds
+                for _, game in played:
+                    for kind, n in kind_counts(misreadings(game.matrices, space)).items():
+                        kinds[kind] = kinds.get(kind, 0) + n
                 print(json.dumps({"goal_set": "all", "beta": beta, "messages": m, "temperature": round(t, 6),
+                                  "reward": args.reward, "coop_ramp": args.coop_ramp, "misread_cells": kinds,
                                   "final_alignment": [round(r[-1], 3) for r in runs],
                                   "mean": round(sum(r[-1] for r in runs) / len(runs), 3),
                                   "last_20_updates": [round(a, 3) for a in last]}))
