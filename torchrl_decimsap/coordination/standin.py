@@ -27,6 +27,7 @@ the lexicon is shared (:meth:`~.game.GoalCoordinationGame.lexicon`).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 
 import torch
@@ -79,13 +80,15 @@ def play_game(goal_space: GoalSpace, n_agents: int = 2, updates: int = 20, episo
     """``(alignment of each update, the strategy at the end)``. ``reward``: a key of :data:`REWARDS`;
     ``coop_ramp`` > 0 pays a cooperative goal's reward only with probability min(1, (update + 1) / coop_ramp), a
     crude stand-in for policies that learn the cooperative goals later than the individual ones."""
+    if reward not in REWARDS:
+        raise ValueError(f"reward {reward!r} is not allowed; allowed: {sorted(REWARDS)}")
     gen = torch.Generator().manual_seed(seed)
     game = make_strategy(strategy, goal_space, n_agents, **strategy_kwargs)
     sampler = UniformSampler(n_agents, goal_space.n_goals)
-    if reward == "solved":  # each cooperative goal's roles drawn once per seed, as training's pairs learn their own
-        roles = torch.randint(0, n_agents, (goal_space.n_goals,), generator=gen)
-        reward = lambda goal_index, space: solved_reward(goal_index, space, roles)  # noqa: E731
-    return [_update(game, goal_space, sampler, gen, episodes, reward,
+    pay = REWARDS[reward]
+    if pay is solved_reward:  # each cooperative goal's roles drawn once per seed, as training's pairs learn their own
+        pay = functools.partial(solved_reward, roles=torch.randint(0, n_agents, (goal_space.n_goals,), generator=gen))
+    return [_update(game, goal_space, sampler, gen, episodes, pay,
                     min(1.0, (u + 1) / coop_ramp) if coop_ramp > 0 else 1.0) for u in range(updates)], game
 
 
@@ -128,14 +131,12 @@ def branch(goal_space: GoalSpace, temperature: float, updates: int = 200, after:
     return out
 
 
-def _update(game, goal_space: GoalSpace, sampler, gen: torch.Generator, episodes: int, reward="standin",
+def _update(game, goal_space: GoalSpace, sampler, gen: torch.Generator, episodes: int, pay=standin_reward,
             coop_success: float = 1.0) -> float:
-    """One update of ``episodes`` stand-in episodes; their alignment. ``reward``: a key of :data:`REWARDS` or a
-    function ``(goal_index, goal_space) -> [E, N]``."""
-    if not callable(reward) and reward not in REWARDS:
-        raise ValueError(f"reward {reward!r} is not allowed; allowed: {sorted(REWARDS)}")
+    """One update of ``episodes`` stand-in episodes, paid by ``pay(goal_index, goal_space) -> [E, N]``; their
+    alignment."""
     a = game.assign(episodes, sampler, gen)
-    paid = (reward if callable(reward) else REWARDS[reward])(a.goal_index, goal_space)
+    paid = pay(a.goal_index, goal_space)
     if coop_success < 1.0:
         missed = goal_space.is_cooperative[a.goal_index] & (torch.rand(paid.shape, generator=gen) >= coop_success)
         paid = paid.masked_fill(missed, 0.0)
