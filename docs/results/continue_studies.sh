@@ -31,7 +31,10 @@ study main_6landmarks_b8 experiment=main_6landmarks coordinator=gcg beta=8      
 study cooperative_only experiment=cooperative_only                                 # b
 study beta experiment=beta                                                         # c
 study messages experiment=messages                                                 # d
-study main_3landmarks experiment=main_3landmarks                                   # e
+# e: gcg left out of the sweep. Training is deterministic given seed and settings, and study e's gcg jobs (beta 2,
+# 3 landmarks, 18 M, seeds 0-2) are study c's beta-2 runs; the report reads those from docs/results/beta/:
+#   report docs/results/main_3landmarks/ docs/results/beta/ --where beta=2
+study main_3landmarks experiment=main_3landmarks "hydra.sweeper.params.coordinator='independent,aligned,centralized'"
 study both_goals_ctde experiment=both_goals_ctde                                   # e'
 study_code=${GRU_CODE:?set GRU_CODE to a checkout of commit 1fd9687 (the GRU resume fix) for the recurrent study} \
   study recurrent experiment=recurrent
