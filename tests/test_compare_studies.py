@@ -84,3 +84,47 @@ def test_the_command_refuses_a_bad_threshold_before_reading(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main([str(tmp_path / "a"), str(tmp_path / "b"), "--threshold", "1.5"])
     assert "allowed: a value in (0, 1]" in capsys.readouterr().err
+
+
+def _run_dir(folder, name, method, seed, beta, curve):
+    """A finished run directory (config.yaml, metrics.jsonl, summary.json) evaluated at 100, 200, ... env steps."""
+    import json
+
+    import yaml
+
+    path = folder / name
+    path.mkdir(parents=True)
+    config = {"seed": seed, "beta": beta, "total_frames": 100 * len(curve), "coordinator": {"strategy": method}}
+    (path / "config.yaml").write_text(yaml.safe_dump(config))
+    rows = [{"iteration": i, "frames": 100 * i, "train/alignment": 0.5, "eval/reward_normalized": v}
+            for i, v in enumerate(curve, 1)]
+    (path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (path / "summary.json").write_text(json.dumps({"frames": 100 * len(curve), "wall_time_s": 1.0}))
+
+
+def test_a_study_read_from_two_folders_with_a_filter(tmp_path, capsys):
+    """Study e's gcg runs live in study c's folder beside other betas: --also-second reads them into the second
+    study and --where keeps beta 2 only (a beta-4 run there, far lower, would change the gap and the seed count)."""
+    from torchrl_decimsap.analysis.compare_studies import main
+
+    for s in range(3):
+        _run_dir(tmp_path / "six", f"{2 * s}_independent_s{s}", "independent", s, 2.0, [0.3] * 10)
+        _run_dir(tmp_path / "six", f"{2 * s + 1}_gcg_s{s}", "gcg", s, 2.0, [0.9] * 10)
+        _run_dir(tmp_path / "three", f"{s}_independent_s{s}", "independent", s, 2.0, [0.8] * 10)
+        _run_dir(tmp_path / "beta", f"{2 * s}_gcg_s{s}", "gcg", s, 2.0, [0.9] * 10)
+        _run_dir(tmp_path / "beta", f"{2 * s + 1}_gcg_s{s}", "gcg", s, 4.0, [0.1] * 10)
+    out = tmp_path / "compare.md"
+    main([str(tmp_path / "six"), str(tmp_path / "three"), "--also-second", str(tmp_path / "beta"),
+          "--where", "beta=2", "--reps", "200", "--out", str(out)])
+    text = out.read_text()
+    assert f"Runs of three: {(tmp_path / 'three').as_posix()}, {(tmp_path / 'beta').as_posix()} (where beta=2)." in text
+    assert "Methods in both: independent, gcg" in text
+    final = next(line for line in text.splitlines() if line.startswith("| gcg | 0.900"))
+    assert final.split(" | ")[2] == "0.900 [0.900, 0.900] (3)"  # three seeds, none at beta 4
+    gap = next(line for line in text.splitlines() if line.startswith("| gcg | +"))
+    assert gap.split(" | ")[1:3] == ["+0.600 [+0.600, +0.600]", "+0.100 [+0.100, +0.100]"]
+    main([str(tmp_path / "six"), str(tmp_path / "three"), "--reps", "200"])  # without the extra folder: no gcg
+    assert "Methods in both: independent;" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main([str(tmp_path / "nowhere"), str(tmp_path / "three"), "--where", "bta=2"])
+    assert "--where 'bta=2'" in capsys.readouterr().err  # the filter is refused before any folder is read

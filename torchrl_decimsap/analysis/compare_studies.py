@@ -4,6 +4,11 @@ main comparisons, so it needs both at once::
 
     python -m torchrl_decimsap.analysis.compare_studies docs/results/main_6landmarks/ \
         docs/results/main_3landmarks/ [--reference independent] [--threshold 0.9] [--out compare.md]
+        [--also-second docs/results/beta/ --where beta=2]
+
+A study's runs can lie in more than one folder: ``--also-second`` reads further folders into the second study
+(study e's gcg runs are study c's beta-2 runs, in ``docs/results/beta/``), and ``--where FIELD=VALUE`` keeps
+only the matching runs of every folder (as in :mod:`.report`; checked before any file is read).
 
 Methods are matched by name across the studies (``coordinator=gcg`` -> ``gcg``, :func:`.orderings.short_names`);
 only finished runs count. Three tables, in our measure and in the authors' (SPEC 6):
@@ -30,15 +35,15 @@ from scipy.stats import trim_mean
 from .aggregates import final
 from .orderings import DIGITS, MIN_SEEDS, short_names
 from .paper import AUTHORS_KEY, first_reach, steps
-from .runs import Run, by_method, load_runs
+from .runs import Run, by_method, load_runs, parse_where
 from .statistics import interval_estimates
 
 MEASURE_KEYS = {"ours": "eval/reward_normalized", "authors'": AUTHORS_KEY}
 
 
-def finished_methods(root: str | Path) -> dict[str, list[Run]]:
-    """The finished runs of a study folder, per method by its short name."""
-    groups = {m: [r for r in rs if r.finished] for m, rs in by_method(load_runs(root)).items()}
+def finished_methods(*roots: str | Path, where: list[str] | None = None) -> dict[str, list[Run]]:
+    """The finished runs of a study's folders that match ``where``, per method by its short name."""
+    groups = {m: [r for r in rs if r.finished] for m, rs in by_method(load_runs(*roots, where=where)).items()}
     groups = {m: rs for m, rs in groups.items() if rs}
     name = short_names(groups)
     return {name[m]: rs for m, rs in groups.items()}
@@ -94,11 +99,14 @@ def _reach_cell(runs: list[Run], threshold: float) -> tuple[str, float]:
 
 
 def compare_lines(studies: dict[str, dict[str, list[Run]]], reference: str = "independent",
-                  threshold: float = 0.9, reps: int = 2000) -> list[str]:
-    """Markdown: the three tables of the module's docstring for two studies (``{study name: finished_methods}``)."""
+                  threshold: float = 0.9, reps: int = 2000, sources: dict[str, str] | None = None) -> list[str]:
+    """Markdown: the three tables of the module's docstring for two studies (``{study name: finished_methods}``);
+    ``sources``: per study, where its runs were read from (a line each)."""
     (n1, s1), (n2, s2) = studies.items()
     methods = [m for m in s1 if m in s2]
-    lines = [f"# {n1} against {n2}", "", f"Methods in both: {', '.join(methods) or 'none'}; finished runs only."]
+    lines = [f"# {n1} against {n2}", ""]
+    lines += [f"Runs of {n}: {where}." for n, where in (sources or {}).items()]
+    lines.append(f"Methods in both: {', '.join(methods) or 'none'}; finished runs only.")
     for n, s in studies.items():
         alone = [m for m in s if m not in methods]
         if alone:
@@ -154,11 +162,21 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--threshold", type=float, default=0.9, help="evaluation value for 'training needed'")
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
     parser.add_argument("--out", type=Path, default=None, help="write the markdown here (default: print it)")
+    parser.add_argument("--also-second", nargs="+", type=Path, default=[], metavar="FOLDER",
+                        help="further folders of the second study's runs")
+    parser.add_argument("--where", nargs="+", default=None, metavar="FIELD=VALUE",
+                        help="keep only the runs whose config matches (every folder), e.g. beta=2")
     args = parser.parse_args(argv)
     if not 0 < args.threshold <= 1:
         parser.error(f"--threshold {args.threshold} is not allowed; allowed: a value in (0, 1]")
     try:
-        studies = {p.as_posix().rstrip("/").split("/")[-1]: finished_methods(p) for p in args.studies}
+        parse_where(args.where)  # a bad filter fails before any file is read
+    except ValueError as e:
+        parser.error(str(e))
+    folders = [[args.studies[0]], [args.studies[1], *args.also_second]]
+    try:
+        studies = {f[0].as_posix().rstrip("/").split("/")[-1]: finished_methods(*f, where=args.where)
+                   for f in folders}
     except (FileNotFoundError, ValueError) as e:
         parser.exit(2, f"error: {e}\n")
     if len(studies) != 2:
@@ -166,7 +184,9 @@ def main(argv: list[str] | None = None) -> None:
     for name, methods in studies.items():
         if not methods:
             parser.exit(2, f"error: {name} has no finished run\n")
-    text = "\n".join(compare_lines(studies, args.reference, args.threshold, args.reps)) + "\n"
+    filtered = f" (where {', '.join(args.where)})" if args.where else ""
+    sources = {n: ", ".join(p.as_posix() for p in f) + filtered for n, f in zip(studies, folders)}
+    text = "\n".join(compare_lines(studies, args.reference, args.threshold, args.reps, sources)) + "\n"
     if args.out is None:
         print(text, end="")
     else:
