@@ -114,16 +114,33 @@ def test_played_alignment_is_the_alignment_the_softmax_game_gives_also_where_gre
     assert mr.played_alignment(game.matrices, gs, 1e-4) == pytest.approx(greedy, abs=1e-3)  # ties split
 
 
+def test_unread_goals_are_the_goals_no_message_decodes_to():
+    """With as many messages as goals (6), follower 1 reading "100" from messages 0 and 3 leaves "110" unread:
+    leader 0's "110" (message 3) is misread, and no message is left to give it (the paper's deadlock)."""
+    C = conventions(messages=GS3.n_goals)
+    assert mr.unread_goals(C, GS3) == [[], []]
+    C[1, 0, 3] = 0.4  # follower 1 reads message 3 as "100" (its "110" cell 1.0 -> 0.3 below); as a leader it
+    C[1, 3, 3] = 0.3  # still sends message 0 for "100" (0.5 > 0.4) and 3 for "110"
+    assert mr.unread_goals(C, GS3) == [[], ["110"]]
+    assert [(f["leader"], f["goal"], f["read"]) for f in mr.misreadings(C, GS3)] == [(0, "110", "100")]
+    assert mr.unread_cell(mr.unread_goals(C, GS3)) == "0 / 1 (follower 1: 110)"
+    wider = conventions(messages=8)  # two free messages: reading "100" from message 6 too leaves every goal read
+    wider[1, 0, 6] = 0.4
+    assert mr.unread_goals(wider, GS3) == [[], []] and mr.unread_cell([[], []]) == "0 / 0"
+
+
 def test_the_report_and_the_cli_list_each_gcg_runs_misreadings(tmp_path, capsys):
     report.main([str(SAMPLE), "--out", str(tmp_path / "report.md"), "--reps", "20"])
     text = (tmp_path / "report.md").read_text()
     table = text[text.index("Misread goals at the end"):].split("\n\n")[1].splitlines()
     assert table[0].startswith("| run | env steps | cells | misread | neutral |")
+    assert table[0].endswith("| unread goals | examples |") and all(line.count(" | ") == 11 for line in table[2:])
     assert sorted(line.split(" | ")[0] for line in table[2:]) == ["| 0_gcg_s0", "| 1_gcg_s1"]  # gcg runs only
     mr.main([str(SAMPLE / "0_gcg_s0.run.json.gz"), str(SAMPLE / "2_independent_s0.run.json.gz")])
     out = capsys.readouterr().out
     assert "0_gcg_s0 at " in out and "misread cells" in out and "2_independent_s0: no gcg snapshot" in out
     assert ", played 0." in out or ", played 1." in out
+    assert "unread goals per follower " in out
     with pytest.raises(SystemExit) as stop:
         mr.main([str(tmp_path / "missing")])
     assert stop.value.code == 2

@@ -23,6 +23,13 @@ different agents touch each of its landmarks; an individual goal pays ``1/beta``
   on ``g`` have not been paid lately, e.g. a goal its policy does not solve yet): the follower's reading of that
   message is then no convention for ``g`` at all; counted apart whatever the two goals are.
 
+A goal is *unread* by a follower when none of the messages decodes to it (no message's best goal is ``g``,
+:func:`unread_goals`): every leader's ``g`` is then misread, whatever message it sends. With as many messages as
+goals (the paper's M = 21 on 6 landmarks), a follower that reads one goal from two messages leaves another
+unread, and giving the unread goal a message of its own takes that message from a goal read there: the
+paper's deadlock (appendix "Effect of message size"). With more messages than goals some goal is read from
+several messages, and one of those can be given over without losing any reading.
+
 Beside each misreading, the game's own evidence: the follower's value of the cell it reads (``[g', m]``) and of
 the aligned cell (``[g, m]``), running means of its rewards in those cells (0 for a cell never tried, or decayed).
 
@@ -85,6 +92,15 @@ def misreadings(matrices: torch.Tensor, goal_space: GoalSpace, unrewarded: float
     return out
 
 
+def unread_goals(matrices: torch.Tensor, goal_space: GoalSpace) -> list[list[str]]:
+    """Per owner of ``matrices`` ``[N, G, M]`` as follower, the goals (names) that none of the messages decodes
+    to (no column's best goal), in the goals' order."""
+    C = torch.as_tensor(matrices, dtype=torch.float32)
+    read = torch.zeros(C.shape[0], C.shape[1], dtype=torch.bool)
+    read.scatter_(1, C.argmax(-2), True)  # [N, G]: some message decodes to the goal
+    return [[goal_space.names[g] for g in range(C.shape[1]) if not read[n, g]] for n in range(C.shape[0])]
+
+
 def greedy_alignment(matrices: torch.Tensor, goal_space: GoalSpace) -> float:
     """The training alignment (SPEC 7: among episodes with a cooperative goal, the share with the same goal) that
     greedy play of ``matrices`` would give: every ordered pair of distinct owners equally often as (leader,
@@ -144,8 +160,8 @@ def run_goal_space(config: dict) -> GoalSpace:
                      goal_set=env["goal_set"])
 
 
-def run_misreadings(run) -> tuple[int, int, list[dict], float, float] | None:
-    """``(env steps, matrix owners, misreadings, greedy alignment, played alignment)`` of a gcg run's last
+def run_misreadings(run) -> tuple[int, int, list[dict], float, float, list[list[str]]] | None:
+    """``(env steps, matrix owners, misreadings, greedy alignment, played alignment, unread goals)`` of a gcg run's last
     snapshot (:func:`.aggregates.snapshots`; played at the run's ``coordinator.temperature``); None for a run
     without one (another strategy, or no snapshot yet)."""
     from .aggregates import snapshots
@@ -158,7 +174,13 @@ def run_misreadings(run) -> tuple[int, int, list[dict], float, float] | None:
     gs = run_goal_space(run.config)
     temperature = float((run.config.get("coordinator") or {}).get("temperature", 1 / 30))
     return (int(record["frames"][last]), matrices.shape[0], misreadings(matrices, gs), greedy_alignment(matrices, gs),
-            played_alignment(matrices, gs, temperature))
+            played_alignment(matrices, gs, temperature), unread_goals(matrices, gs))
+
+
+def unread_cell(unread: list[list[str]]) -> str:
+    """``0 / 1 (follower 1: 000101)``: the number of unread goals per follower, and which."""
+    named = "; ".join(f"follower {n}: {', '.join(u)}" for n, u in enumerate(unread) if u)
+    return " / ".join(str(len(u)) for u in unread) + (f" ({named})" if named else "")
 
 
 def measured(run) -> float:
@@ -191,17 +213,19 @@ def misreading_lines(runs: list) -> list[str]:
              "it reads / in the aligned cell. Alignment if greedy: the training alignment that the greedy play of "
              "these matrices gives (every pair and goal equally often; neutral misreadings do not count in it); "
              "played: the same with the game's softmaxes at the run's temperature (below greedy where the values' "
-             "gaps are small against it, as at beta 8); beside the run's own over its last 20 iterations.", "",
+             "gaps are small against it, as at beta 8); beside the run's own over its last 20 iterations. Unread "
+             "goals: per follower, the goals that no message decodes to (every leader's such goal is misread; with "
+             "as many messages as goals, the paper's deadlock).", "",
              "| run | env steps | cells | misread | " + " | ".join(KINDS) + " | alignment if greedy / played / "
-             "measured | "
-             "examples |", "|---|---|---|---|" + "---|" * len(KINDS) + "---|---|"]
-    for r, (frames, n, found, greedy, played) in rows:
+             "measured | unread goals | examples |", "|---|---|---|---|" + "---|" * len(KINDS) + "---|---|---|"]
+    for r, (frames, n, found, greedy, played, unread) in rows:
         gs = run_goal_space(r.config)
         counts = kind_counts(found)
         shown = sorted(found, key=lambda f: SHOWN_FIRST.index(f["kind"]))[:EXAMPLES]
         more = f"; {len(found) - len(shown)} more" if len(found) > len(shown) else ""
         lines.append(f"| {r.name} | {frames / 1e6:.1f} M | {n * (n - 1) * gs.n_goals} | {len(found)} | "
                      + " | ".join(str(counts[k]) for k in KINDS) + f" | {greedy:.3f} / {played:.3f} / {measured(r):.3f} | "
+                     + unread_cell(unread) + " | "
                      + ("; ".join(describe(f) for f in shown) + more if found else "none") + " |")
     return lines
 
@@ -222,10 +246,11 @@ def main(argv: list[str] | None = None) -> None:
         if result is None:
             print(f"{r.name}: no gcg snapshot")
             continue
-        frames, _, found, greedy, played = result
+        frames, _, found, greedy, played, unread = result
         counts = ", ".join(f"{k} {v}" for k, v in kind_counts(found).items())
         print(f"{r.name} at {frames:,} env steps: {len(found)} misread cells ({counts}); alignment if greedy "
-              f"{greedy:.3f}, played {played:.3f}, measured {measured(r):.3f} (last 20 iterations)")
+              f"{greedy:.3f}, played {played:.3f}, measured {measured(r):.3f} (last 20 iterations); unread goals "
+              f"per follower {unread_cell(unread)}")
         for f in found:
             print(f"  {f['kind']:15s} {describe(f)}")
 
