@@ -77,7 +77,8 @@ def test_the_same_command_continues_a_branch_and_another_one_is_refused_there(so
 
 
 @pytest.mark.parametrize("overrides, message", [
-    (["coordinator.messages=5", "total_frames=224"], "does not fit the changes (coordinator.messages: 30 -> 5)"),
+    (["coordinator.messages=5", "total_frames=224"], "may add messages to the run's 30, not remove them"),
+    (["model.hidden=16", "coordinator.messages=40", "total_frames=224"], "does not fit the changes (coordinator.messages"),
     (["model.hidden=16", "total_frames=224"], "does not fit the changes (model.hidden: 8 -> 16)"),
     (["seed=3", "total_frames=224"], "cannot change seed"),
     (["collector.workers=1", "total_frames=224"], "cannot change collector.workers (the checkpoint holds one"),
@@ -94,6 +95,33 @@ def test_a_change_the_checkpoint_cannot_carry_is_refused_before_anything_is_writ
     assert main([str(source), str(tmp_path / "out"), *overrides]) == 1
     assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists() and _hashes(source) == before
+
+
+def test_more_messages_widen_the_game_with_cells_never_played_and_the_branch_trains_on(source, tmp_path):
+    """The paper's deadlock test (M = G): free messages added to a trained game, its learned cells kept."""
+    from torchrl_decimsap.analysis.misreadings import run_misreadings
+    from torchrl_decimsap.analysis.runs import load_run_dir
+
+    source = shutil.copytree(source, tmp_path / "src")
+    state = _checkpoint(source)  # learned cells (160 env steps leave the game at its start): random values
+    state["coordinator"]["strategy.matrices"] = torch.rand(state["coordinator"]["strategy.matrices"].shape)
+    torch.save(state, source / "checkpoint.pt")
+    out = tmp_path / "M40"
+    branch(source, out, ["coordinator.messages=40", "total_frames=224"], train=False)
+    old, new = (_checkpoint(d)["coordinator"]["strategy.matrices"] for d in (source, out))
+    assert old.shape[-1] == 30 and new.shape == (*old.shape[:2], 40)
+    assert torch.equal(new[..., :30], old) and torch.equal(new[..., 30:], torch.zeros(*old.shape[:2], 10))
+    branch(source, out, ["coordinator.messages=40", "total_frames=224"])
+    trained = _checkpoint(out)["coordinator"]["strategy.matrices"]
+    assert trained.shape[-1] == 40 and not torch.equal(trained, new)
+    run = load_run_dir(out)  # snapshots of both widths: the source's 30 messages, then the branch's 40
+    widths = {tuple(torch.as_tensor(m).shape)[-1] for m in torch.load(out / "snapshots.pt")["snapshots"]}
+    assert widths == {30, 40} and run_misreadings(run)[1] == 2
+    optimistic = tmp_path / "M40_opt"
+    branch(source, optimistic, ["coordinator.messages=40", "coordinator.initial_value=1.0",
+                                "coordinator.keep_unvisited=true", "total_frames=224"], train=False)
+    assert torch.equal(_checkpoint(optimistic)["coordinator"]["strategy.matrices"][..., 30:],
+                       torch.ones(*old.shape[:2], 10))  # the new cells at the game's initial value
 
 
 def test_a_source_without_a_checkpoint_is_refused(tmp_path):

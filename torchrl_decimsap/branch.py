@@ -11,8 +11,11 @@ iteration and env steps, the changed keys, ``reseed``) and the changed ``config.
 there as ``resume=true`` would, to the new ``total_frames``, which must exceed the checkpoint's env steps. Given
 again with the same arguments, the command continues an interrupted branch.
 
-Any key may change but those of :data:`FIXED`; a change that the checkpoint's state does not fit (more messages,
-wider networks, another goal space under gcg) is refused, naming it, before anything is written. The values the
+Any key may change but those of :data:`FIXED`; a change that the checkpoint's state does not fit (wider
+networks, another goal space under gcg) is refused, naming it, before anything is written. Under gcg
+``coordinator.messages`` may grow (:func:`with_messages`: the new messages' cells start at the game's initial
+value, as cells never played; a test of the paper's deadlock at M = G, appendix "Effect of message size"), not
+shrink. The values the
 checkpoint holds itself (the optimiser's ``algorithm.lr``, the loss's coefficients, GAE's gamma and lambda, the
 KL coefficient: :data:`HELD`) are set to the new ones. ``--reseed K`` (K > 0)
 replaces every random stream (trainer, env, PPO, goals, the coordinator's, collection workers') by one seeded
@@ -81,7 +84,22 @@ def branched_config(stored: TrainConfig, overrides: list[str]) -> TrainConfig:
     fixed = [f"{key} ({FIXED[key]})" for key in FIXED if key in changed]
     if fixed:
         raise ConfigError(f"a branch cannot change {'; '.join(fixed)}")
+    if "coordinator.messages" in changed and cfg.coordinator.messages < stored.coordinator.messages:
+        raise ConfigError(f"coordinator.messages={cfg.coordinator.messages}: a branch may add messages to the "
+                          f"run's {stored.coordinator.messages}, not remove them (their learned cells would be lost)")
     return cfg
+
+
+def with_messages(state: dict, cfg: TrainConfig) -> dict:
+    """The checkpoint with the gcg matrices ``[owners, G, M]`` widened to ``cfg``'s messages, the new columns at
+    ``coordinator.initial_value`` (0, the paper's start); the learned cells and the episodes in flight (their
+    messages all below the old M) are kept."""
+    coordinator = dict(state["coordinator"])
+    old = coordinator["strategy.matrices"]
+    new = torch.full((*old.shape[:2], cfg.coordinator.messages), float(cfg.coordinator.initial_value), dtype=old.dtype)
+    new[..., : old.shape[-1]] = old
+    coordinator["strategy.matrices"] = new
+    return {**state, "coordinator": coordinator}
 
 
 def reseeded(state: dict, k: int) -> dict:
@@ -154,8 +172,10 @@ def branch(src: str | Path, out: str | Path, overrides: list[str], reseed: int =
                              f"({', '.join(record['changes']) or 'none'}, reseed {reseed}); pick another directory")
         record = made
     else:
-        state = with_changes(reseeded(state, reseed) if reseed else state, cfg,
-                             {d.split(":")[0] for d in record["changes"]})
+        changed = {d.split(":")[0] for d in record["changes"]}
+        state = with_changes(reseeded(state, reseed) if reseed else state, cfg, changed)
+        if "coordinator.messages" in changed:
+            state = with_messages(state, cfg)
         try:  # the checkpoint must fit the new config, before anything is written
             restore(build(cfg), state, cfg.algorithm.lr)
         except (RuntimeError, KeyError, ValueError) as error:
