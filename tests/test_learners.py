@@ -8,7 +8,8 @@ from torchrl_decimsap import LandmarksEnv, goal_env
 from torchrl_decimsap.config import AlgorithmConfig
 from torchrl_decimsap.learners import PPOLearner, make_actor, make_critic
 from torchrl_decimsap.learners.models import critic_features
-from torchrl_decimsap.learners.ppo import VALID, standardize
+from torchrl_decimsap.learners.ppo import VALID
+from torchrl_decimsap.learners.standardization import standardize
 from torchrl_decimsap.learners.recurrent import MultiAgentGRUCell, RecurrentNet
 
 from scripted import A, pin_spawn

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from .export import round_sig
+from .run_record import round_sig
 from .runs import FIELDS, Run, _get
 
 AUTHORS_KEY = "eval/reward_normalized_authors"

@@ -204,7 +204,7 @@ def run_dirs(root: str | Path) -> list[Path]:
 
 def export_files(root: str | Path) -> list[Path]:
     """The exports (:mod:`.export`) at or under ``root``."""
-    from .export import SUFFIX
+    from .run_record import SUFFIX
 
     root = Path(root)
     if root.is_file():
@@ -216,7 +216,7 @@ def load_runs(*roots: str | Path, where: list[str] | None = None) -> list[Run]:
     """Every run (finished or not) under ``roots``, from run directories and exports alike, whose config matches
     every ``FIELD=VALUE`` of ``where``, each named by the fields that vary between them. A run without a row
     yet is skipped."""
-    from .export import SUFFIX, load_export
+    from .run_record import SUFFIX, load_export
 
     conditions = parse_where(where)
     runs = []

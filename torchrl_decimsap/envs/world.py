@@ -22,15 +22,14 @@ Physics, as measured on the authors' environment:
   any of the step's 10 collision checks.
 
 Actions are one categorical of 9 per agent: ``action = 3 * force_index + turn_index`` with indices 0, 1, 2
-meaning -1, 0, +1 (see :func:`encode_action`); :data:`NULL_ACTION` (4) does nothing.
+meaning -1, 0, +1 (:mod:`.actions`); :data:`~.actions.NULL_ACTION` (4) does nothing. The chunks' spaces and
+their building: :mod:`.chunks`.
 
 A :class:`LandmarksWorld` can be pickled and deep-copied (:mod:`.world_state`).
 """
 
 from __future__ import annotations
 
-import contextlib
-import gc
 
 import numpy as np
 import pymunk
@@ -46,6 +45,8 @@ from .layouts import (
     WALL_THICKNESS,
     Layout,
 )
+from .actions import N_ACTIONS, NULL_ACTION, decode_action, encode_action  # noqa: F401 (re-exported)
+from .chunks import _AGENT_TYPE, _CONTROL_FIELDS, _SENSOR_TYPE, _STATE_FIELDS, Chunk, bit_reversed, gc_paused
 from .geometry import entity_boxes
 from .placement import Placement
 
@@ -55,69 +56,9 @@ DAMPING = 0.9
 FORCE_SCALE = 100.0
 TURN_SCALE = 0.3
 WORLD_SPACING = 1000.0
-N_ACTIONS = 9
-NULL_ACTION = 4
 
 CHUNK_WORLDS = 128
 """Worlds per pymunk space (the last chunk holds the rest)."""
-
-_AGENT_TYPE, _SENSOR_TYPE = 1, 2
-_STATE_FIELDS = pmbatch.BodyFields.ANGLE | pmbatch.BodyFields.POSITION | pmbatch.BodyFields.VELOCITY
-_CONTROL_FIELDS = pmbatch.BodyFields.ANGULAR_VELOCITY | pmbatch.BodyFields.FORCE
-_SAVED_FIELDS = (
-    pmbatch.BodyFields.ANGLE | pmbatch.BodyFields.POSITION | pmbatch.BodyFields.VELOCITY
-    | pmbatch.BodyFields.ANGULAR_VELOCITY | pmbatch.BodyFields.FORCE | pmbatch.BodyFields.TORQUE
-)  # records of 9 floats: angle, x, y, vx, vy, w, fx, fy, torque
-_STATE_VERSION = 1
-
-
-def encode_action(force: int | torch.Tensor, turn: int | torch.Tensor):
-    """Categorical action from the two actuator values, each in {-1, 0, +1}."""
-    return 3 * (force + 1) + (turn + 1)
-
-
-def decode_action(action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """(force, turn) values in {-1, 0, +1} from categorical actions."""
-    return action // 3 - 1, action % 3 - 1
-
-
-def _bit_reversed(n: int) -> list[int]:
-    """0..n-1 in bit-reversed order (0, n/2, n/4, 3n/4, ...): inserting worlds spread along a line this way
-    keeps Chipmunk's (never rebalanced) bounding-box trees balanced instead of a chain."""
-    bits = max(1, (n - 1).bit_length())
-    order = (int(format(i, f"0{bits}b")[::-1], 2) for i in range(1 << bits))
-    return [i for i in order if i < n]
-
-
-@contextlib.contextmanager
-def _gc_paused():
-    """Python's cyclic GC off while building tens of thousands of pymunk objects (each collection would scan them
-    all: building 4,096 worlds took twice as long with it on)."""
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if enabled:
-            gc.enable()
-
-
-class _Chunk:
-    """One pymunk space holding worlds ``start .. stop - 1``.
-
-    ``shapes`` lists its shapes in creation order (saved contacts name their shapes by position there);
-    ``agent_rows`` are the ``pymunk.batch`` records that are agents and ``agent_flat`` the flat agent index
-    ``b * N + n`` (over the whole world) of each.
-    """
-
-    def __init__(self, start: int, stop: int):
-        self.start, self.stop = start, stop
-        self.space = pymunk.Space()
-        self.space.damping = DAMPING
-        self.shapes: list[pymunk.Shape] = []
-        self.agent_rows = self.agent_flat = self.control = None
-        self.control_buf, self.state_buf = pmbatch.Buffer(), pmbatch.Buffer()
-
 
 class LandmarksWorld(Placement):
     """``num_worlds`` copies of a layout with ``n_agents`` agents each, stepped together.
@@ -156,11 +97,11 @@ class LandmarksWorld(Placement):
         self._bodies: list[pymunk.Body] = [None] * (num_worlds * n_agents)  # flat order b * N + n
         self._agent_of_shape: dict[pymunk.Shape, int] = {}
         self._landmark_of_shape: dict[pymunk.Shape, int] = {}
-        self._chunks: list[_Chunk] = []
-        with _gc_paused():
+        self._chunks: list[Chunk] = []
+        with gc_paused():
             for start in range(0, num_worlds, chunk_size):
-                chunk = _Chunk(start, min(start + chunk_size, num_worlds))
-                for local in _bit_reversed(chunk.stop - start):
+                chunk = Chunk(start, min(start + chunk_size, num_worlds), DAMPING)
+                for local in bit_reversed(chunk.stop - start):
                     self._build_world(chunk, start + local)
                 chunk.space.on_collision(_AGENT_TYPE, _SENSOR_TYPE, begin=self._on_begin, separate=self._on_separate)
                 self._chunks.append(chunk)
@@ -181,7 +122,7 @@ class LandmarksWorld(Placement):
         """The pymunk spaces, one per chunk of ``chunk_size`` worlds."""
         return [chunk.space for chunk in self._chunks]
 
-    def _build_world(self, chunk: _Chunk, b: int) -> None:
+    def _build_world(self, chunk: Chunk, b: int) -> None:
         space, ox = chunk.space, self._offset_list[b]
         static = space.static_body
         for bounds in self._walls:
@@ -206,7 +147,7 @@ class LandmarksWorld(Placement):
             body.position = (ox - WORLD_SPACING / 2, -WALL_THICKNESS * 10)  # parked until reset
 
     @staticmethod
-    def _add_box(chunk: _Chunk, body, ox, bounds, radius: float = 0.0) -> pymunk.Poly:
+    def _add_box(chunk: Chunk, body, ox, bounds, radius: float = 0.0) -> pymunk.Poly:
         x0, y0, x1, y1 = bounds
         verts = [(ox + x0, y0), (ox + x1, y0), (ox + x1, y1), (ox + x0, y1)]
         shape = pymunk.Poly(body, verts, radius=radius)
@@ -215,7 +156,7 @@ class LandmarksWorld(Placement):
         chunk.shapes.append(shape)
         return shape
 
-    def _native_order(self, chunk: _Chunk) -> np.ndarray:
+    def _native_order(self, chunk: Chunk) -> np.ndarray:
         """For each record of ``pymunk.batch`` in ``chunk``, the flat agent index ``b * N + n`` of its body.
 
         The space's static body (which holds walls and landmarks) also has a record; it gets -1.

@@ -14,7 +14,7 @@ import pymunk
 import pymunk.batch as pmbatch
 from pymunk._chipmunk_cffi import ffi, lib
 
-from .world import _AGENT_TYPE, _SAVED_FIELDS, _SENSOR_TYPE, _STATE_VERSION
+from .chunks import _AGENT_TYPE, _SAVED_FIELDS, _SENSOR_TYPE, _STATE_VERSION
 
 
 def save_state(world) -> dict:
