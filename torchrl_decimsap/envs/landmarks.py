@@ -19,7 +19,8 @@ Keys (``B = num_envs``, ``N = n_agents``, ``L`` landmarks), see :mod:`torchrl_de
 
 Placing agents by hand (tests, figures): pass ``("agents", "spawn_position")`` ``[B, N, 2]`` and optionally
 ``("agents", "spawn_heading")`` ``[B, N]`` in the tensordict given to :meth:`reset`; only the rows of the
-worlds being reset are used (and checked: finite, inside the room, no overlaps). :meth:`place` does this for you::
+worlds being reset are used (and checked: finite, inside the room, no overlaps). :meth:`place` does this for you
+(:meth:`set_spawn` fixes the starts of every later reset, also through transforms)::
 
     env = LandmarksEnv("landmarks3", num_envs=1)
     td = env.place([[100.0, 200.0], [300.0, 200.0]], headings=[0.0, 3.14])
@@ -88,6 +89,7 @@ class LandmarksEnv(EnvBase):
         self._others = other_agents_index(n_agents)
         self._steps = torch.zeros(num_envs, dtype=torch.long)
         self._rng = make_generator(seed)
+        self._spawn = None  # fixed start poses (set_spawn), else drawn at every reset
         self._make_specs()
 
     @property
@@ -132,7 +134,10 @@ class LandmarksEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         env_ids = keys.reset_env_ids(tensordict, self.num_envs)
         if env_ids.numel():
-            positions, headings = self.world.sample_spawn(env_ids.numel(), self._rng)
+            if self._spawn is None:
+                positions, headings = self.world.sample_spawn(env_ids.numel(), self._rng)
+            else:
+                positions, headings = self._spawn[0][env_ids], self._spawn[1][env_ids]
             given = None if tensordict is None else tensordict.get(keys.SPAWN_POSITION, None)
             if given is not None:
                 positions, given_h = self._check_placement(given, tensordict.get(keys.SPAWN_HEADING, None), env_ids)
@@ -167,6 +172,19 @@ class LandmarksEnv(EnvBase):
         if problem:
             raise ValueError(problem)
         return positions, headings
+
+    def set_spawn(self, positions=None, headings=None) -> None:
+        """Start every later reset of world b at ``positions[b]`` (``[B, N, 2]``) and ``headings[b]`` (``[B, N]``)
+        instead of a random draw, through any transforms (a reset's tensordict loses entries that are not in
+        the state spec); ``set_spawn()`` goes back to random starts. Checked here: shapes, finite values, inside
+        the room, no overlaps (``ValueError``). For analyses that play several goals from the same starts."""
+        if positions is None:
+            self._spawn = None
+            return
+        if headings is None:
+            raise ValueError("set_spawn needs headings [num_envs, n_agents] with the positions")
+        every = torch.arange(self.num_envs)
+        self._spawn = self._check_placement(positions, headings, every)
 
     def place(self, positions, headings=None, env_ids=None) -> TensorDictBase:
         """Reset worlds ``env_ids`` (default: all) with agents at ``positions`` (``[N, 2]`` for every world or

@@ -45,13 +45,15 @@ def goal_landmark(touches: torch.Tensor, goal_hot: torch.Tensor) -> torch.Tensor
     return torch.where(on_goal.any(-1), on_goal.float().argmax(-1), torch.full(on_goal.shape[:-1], -1))
 
 
-def play_episodes(env, policy, max_steps: int, goal_hot: torch.Tensor) -> tuple[torch.Tensor, ...]:
+def play_episodes(env, policy, max_steps: int, goal_hot: torch.Tensor,
+                  per_agent: bool = False) -> tuple[torch.Tensor, ...]:
     """One fresh, complete episode in every world of ``env`` (no reset after it ends); per world ``[B]``: the group
-    reward, success (every agent achieved its goal), the length, and ``[B, N]`` the goal landmark each agent stood
-    on when it succeeded (-1: none; ``goal_hot [B, 1 or N, L]``: the goals' landmarks)."""
+    reward (``per_agent``: each agent's own, ``[B, N]``), success (every agent achieved its goal), the length, and
+    ``[B, N]`` the goal landmark each agent stood on when it succeeded (-1: none; ``goal_hot [B, 1 or N, L]``: the
+    goals' landmarks)."""
     B, N = env.batch_size[0], env.observation_spec[keys.AGENTS].shape[-1]
     finished = torch.zeros(B, dtype=torch.bool)
-    group_reward, length = torch.zeros(B), torch.zeros(B)
+    agent_reward, length = torch.zeros(B, N), torch.zeros(B)
     success = torch.zeros(B, dtype=torch.bool)
     landmark = torch.full((B, N), -1, dtype=torch.long)  # where each agent stood when it succeeded
     td = env.reset()
@@ -62,14 +64,14 @@ def play_episodes(env, policy, max_steps: int, goal_hot: torch.Tensor) -> tuple[
         hit = (reward > 0) & (landmark < 0) & ~finished.unsqueeze(-1)
         landmark = torch.where(hit, goal_landmark(nxt.get(keys.TOUCHES).cpu(), goal_hot), landmark)
         done = nxt.get(keys.DONE).squeeze(-1).cpu() & ~finished
-        group_reward = torch.where(done, nxt.get(keys.EPISODE_REWARD).squeeze(-1).cpu().sum(-1), group_reward)
+        agent_reward = torch.where(done.unsqueeze(-1), nxt.get(keys.EPISODE_REWARD).squeeze(-1).cpu(), agent_reward)
         success = torch.where(done, nxt.get(keys.AGENT_TERMINATED).squeeze(-1).cpu().all(-1), success)
         length = torch.where(done, torch.tensor(float(t + 1)), length)
         finished |= done
         if finished.all():
             break
         td = step_mdp(td)  # no reset: every world plays exactly one episode
-    return group_reward, success, length, landmark
+    return (agent_reward if per_agent else agent_reward.sum(-1)), success, length, landmark
 
 
 class GoalEvaluator:
