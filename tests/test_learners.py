@@ -1,5 +1,6 @@
-"""Learners: per-agent networks, CTDE critic inputs, masked PPO on each agent's own episode, the GRU state."""
+"""Learners: per-agent networks (CTDE critic inputs: ``test_ctde_critics.py``), masked PPO on each agent's own episode, the GRU state."""
 
+import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.collectors import Collector
@@ -7,7 +8,6 @@ from torchrl.collectors import Collector
 from torchrl_decimsap import LandmarksEnv, goal_env
 from torchrl_decimsap.config import AlgorithmConfig
 from torchrl_decimsap.learners import PPOLearner, make_actor, make_critic
-from torchrl_decimsap.learners.models import critic_features
 from torchrl_decimsap.learners.ppo import VALID
 from torchrl_decimsap.learners.standardization import standardize
 from torchrl_decimsap.learners.recurrent import MultiAgentGRUCell, RecurrentNet
@@ -36,21 +36,6 @@ def test_networks_are_per_agent():
     # the same input to both agents gives different outputs: no parameter sharing
     same = actor(TensorDict({("agents", "observation"): torch.ones(1, 2, 19)}, batch_size=[1]))["agents", "logits"]
     assert not torch.allclose(same[0, 0], same[0, 1])
-
-
-def test_ctde_critic_inputs():
-    obs, goal = torch.randn(4, 2, 19), torch.rand(4, 2, 3)
-    action = torch.randint(9, (4, 2))
-    full = critic_features("mappo", obs, action, goal)
-    assert full.shape == (4, 2, 2 * 19 + 9)
-    assert torch.equal(full[:, 0, :38], obs.flatten(-2)) and torch.equal(full[:, 1, :38], obs.flatten(-2))
-    other = action.clone()
-    other[:, 0] = (other[:, 0] + 1) % 9  # agent 0's own action is not in its critic input, but in agent 1's
-    changed = critic_features("mappo", obs, other, goal)
-    assert torch.equal(changed[:, 0], full[:, 0]) and not torch.equal(changed[:, 1], full[:, 1])
-    local = critic_features("mappo_local", obs, action, goal)
-    assert local.shape == (4, 2, 19 + 9 + 3)
-    assert torch.equal(local[:, 0, :19], obs[:, 0]) and torch.equal(local[:, 0, 28:], goal[:, 1])
 
 
 def test_the_loss_mask_is_the_envs_mask_true_on_each_agents_live_steps(monkeypatch):

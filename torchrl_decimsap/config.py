@@ -26,7 +26,8 @@ from .validation import ConfigError, check_fields, setting
 
 ALGORITHMS = ("ippo", "mappo", "mappo_local")
 """ippo: critic on the agent's own observation; mappo: CTDE critic on all observations (with goals) and the
-other agents' actions; mappo_local: critic on the agent's own observation and action plus all goals."""
+other agents' actions; mappo_local: critic on the agent's own observation plus all goals (not its own action:
+see :mod:`.learners.models`)."""
 MODELS = ("mlp", "gru")
 LOGGERS = ("wandb", "csv", "none")
 LOGGER_MODES = ("offline", "online", "disabled")

@@ -8,7 +8,12 @@ Critic inputs per algorithm (``("agents", "critic_input")`` is built by :func:`a
 
 - ``ippo``: the agent's own observation (its goal included);
 - ``mappo`` (CTDE): all agents' observations (goals included) and the other agents' actions (one-hot);
-- ``mappo_local``: the agent's own observation and action (one-hot) and the other agents' goals.
+- ``mappo_local``: the agent's own observation (its goal included) and the other agents' goals: the paper's CTDE
+  variant "conditioned on both goals but on an individual's state" (appendix "Analysis of CTDE"). Not its own
+  action, which SPEC 5's wording names: a critic that reads the agent's own action is Q(s, a), and as PPO's
+  baseline it cancels that action's advantage, so nothing is learned (measured: RESULTS.md, study e').
+
+No critic reads the agent's own action (``tests/test_learners.py``).
 
 With a population (``population=P``) every member has its own actor and critic: the networks are
 :class:`~.population_mlp.PopulationMLP` (P stacked MLPs) that also read ``("agents", "member")`` and route every
@@ -113,7 +118,7 @@ def critic_input_size(algorithm: str, obs_dim: int, n_agents: int, goal_dim: int
     if algorithm == "mappo":
         return n_agents * obs_dim + (n_agents - 1) * N_ACTIONS
     if algorithm == "mappo_local":
-        return obs_dim + N_ACTIONS + (n_agents - 1) * goal_dim
+        return obs_dim + (n_agents - 1) * goal_dim
     raise ValueError(f"unknown algorithm {algorithm!r}; allowed: ['ippo', 'mappo', 'mappo_local']")
 
 
@@ -138,7 +143,7 @@ def critic_features(algorithm: str, obs: torch.Tensor, action: torch.Tensor, goa
     if algorithm == "mappo":
         everyone = obs.flatten(-2).unsqueeze(-2).expand(*obs.shape[:-1], n * obs.shape[-1])
         return torch.cat([everyone, onehot[..., others, :].flatten(-2)], -1)
-    return torch.cat([obs, onehot, goal[..., others, :].flatten(-2)], -1)
+    return torch.cat([obs, goal[..., others, :].flatten(-2)], -1)
 
 
 def critic_input_module(algorithm: str) -> TensorDictModule | None:

@@ -1,4 +1,4 @@
-# Algorithm: MAPPO variant, critic on the agent's own observation and action plus all goals (dataclass defaults otherwise).
+# Algorithm: MAPPO variant, critic on the agent's own observation plus all goals, not its own action (dataclass defaults otherwise).
 defaults:
   - base_algorithm
   - _self_
