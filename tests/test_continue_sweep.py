@@ -131,6 +131,17 @@ def test_the_plan_then_a_failing_job_stops_the_sweep_and_is_exported_as_it_stand
     assert {k: v for k, v in after.items() if k != "source"} == {k: v for k, v in before.items() if k != "source"}
 
 
+def test_left_out_jobs_are_skipped_whatever_their_state(study, exports_copy, tmp_path, composed_once):
+    """--leave-out seed=1: the archived job is neither unpacked nor run, the others go on as planned."""
+    sweep_dir = tmp_path / "second_machine"
+    jobs = cs.continue_sweep(sweep_overrides(sweep_dir), exports_copy, dry_run=True, leave_out=["seed=1"])
+    assert [(j.name, j.action) for j in jobs] == [("0_gcg_s0", "skip"), ("1_gcg_s1", "skip"), ("2_gcg_s2", "start")]
+    assert jobs[1].why == "left out (seed=1)"
+    with pytest.raises(RunRefused, match="2_gcg_s2 ended with status 1"):  # the next job, not the left-out one
+        cs.continue_sweep(sweep_overrides(sweep_dir), exports_copy, export=True, python="false", leave_out=["seed=1"])
+    assert not (sweep_dir / "1_gcg_s1").exists()
+
+
 def test_the_sweep_continues_elsewhere_without_training_finished_runs_again(study, exports_copy, tmp_path,
                                                                           composed_once):
     first, _ = study

@@ -24,7 +24,8 @@ start would replace it); a finished export below the job's budget without its ru
 then run one after the other, each as the single run ``python -m torchrl_decimsap.train <the job's overrides>
 run_dir=<sweep dir>/<name> [resume=true]`` in the ``--code`` checkout: the run the sweep's own job makes. A run
 that fails stops the command. ``--export`` exports each run into ``--exports`` as it ends, also when it fails or
-is interrupted (``analysis.export --archive-unfinished``; commit it at once); ``--dry-run`` prints the plan only.
+is interrupted (``analysis.export --archive-unfinished``; commit it at once); ``--dry-run`` prints the plan only;
+``--leave-out KEY=VALUE`` skips the jobs whose overrides hold it (jobs keep their sweep's names and numbers).
 Each job is locked while it is unpacked, run and exported (:mod:`~torchrl_decimsap.training.job_lock`, a
 ``flock`` on ``<sweep dir>/.<name>.lock`` that its training process inherits) and planned again once its lock
 is taken: a job that another ``continue_sweep`` holds is ``busy`` and passed over (not an error), one that
@@ -105,8 +106,9 @@ def _train_config(config: dict):
 
 
 def plan_jobs(overrides: list[str], exports: str | Path, code: str | Path | None = None,
-              prefix: str = "") -> list[Job]:
-    """What continuing the sweep does with each job (nothing is written); raises :class:`RunRefused`."""
+              prefix: str = "", leave_out: list[str] = ()) -> list[Job]:
+    """What continuing the sweep does with each job (nothing is written); raises :class:`RunRefused`. A job whose
+    own overrides hold one of ``leave_out`` (``algorithm=mappo_local``) is skipped, whatever its state."""
     exports = Path(exports)
     if not exports.is_dir():
         raise RunRefused(f"--exports {exports} is not a folder (the study's exports, e.g. docs/results/<study>/)")
@@ -118,6 +120,10 @@ def plan_jobs(overrides: list[str], exports: str | Path, code: str | Path | None
         cfg, run_dir = _train_config(composed["config"]), Path(composed["run_dir"])
         name = run_dir.name
         own = [o for o in composed["overrides"] if not o.lstrip("+~").startswith("hydra.")]
+        left = [o for o in leave_out if o in own]
+        if left:
+            jobs.append(Job(name, own, run_dir, "skip", f"left out ({', '.join(left)})"))
+            continue
         export, archive = exports / f"{prefix}{name}{SUFFIX}", exports / ARCHIVES / f"{prefix}{name}.tar.gz"
         running = job_lock.holder(run_dir)
         if running is not None:  # its files are another process's, mid-run: not checked now
@@ -193,9 +199,9 @@ def _export(job: Job, exports: Path, prefix: str) -> None:
         export_runs([job.run_dir], exports, prefix=prefix, archive=True)
 
 
-def _replanned(job: Job, overrides: list[str], exports: Path, code, prefix: str) -> Job:
+def _replanned(job: Job, overrides: list[str], exports: Path, code, prefix: str, leave_out: list[str] = ()) -> Job:
     """``job`` as the plan reads it now (another process may have finished or started it since the first plan)."""
-    now = next(j for j in plan_jobs(overrides, exports, code, prefix) if j.name == job.name)
+    now = next(j for j in plan_jobs(overrides, exports, code, prefix, leave_out) if j.name == job.name)
     if now.action != job.action:
         print(f"{now.action:7s} {now.name}: {now.why} (planned: {job.action})", flush=True)
     return now
@@ -221,10 +227,10 @@ def _run(job: Job, exports: Path, export: bool, prefix: str, python: str, code) 
 
 def continue_sweep(overrides: list[str], exports: str | Path, code: str | Path | None = None,
                    export: bool = False, dry_run: bool = False, prefix: str = "",
-                   python: str = sys.executable) -> list[Job]:
+                   python: str = sys.executable, leave_out: list[str] = ()) -> list[Job]:
     """Plan every job, then run the remaining ones in order (see the module docstring); returns the plan."""
     exports = Path(exports)
-    jobs = plan_jobs(overrides, exports, code, prefix)
+    jobs = plan_jobs(overrides, exports, code, prefix, leave_out)
     for job in jobs:
         print(f"{job.action:7s} {job.name}: {job.why}", flush=True)
     if dry_run:
@@ -238,7 +244,7 @@ def continue_sweep(overrides: list[str], exports: str | Path, code: str | Path |
             print(f"busy    {job.name}: another process runs it; passed over", flush=True)
             continue
         try:  # planned again under the lock: another process may have finished or started it since the plan
-            now = _replanned(job, overrides, exports, code, prefix)
+            now = _replanned(job, overrides, exports, code, prefix, leave_out)
             if now.action == "skip":
                 if export and now.export_after:
                     _export(now, exports, prefix)
@@ -258,11 +264,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--prefix", default="", help="the exports' --prefix, if they were exported with one")
     parser.add_argument("--export", action="store_true", help="export each run into --exports as it ends")
     parser.add_argument("--dry-run", action="store_true", help="print what each job would do, and stop")
+    parser.add_argument("--leave-out", action="append", default=[], metavar="KEY=VALUE",
+                        help="skip the jobs whose overrides hold KEY=VALUE (repeatable), e.g. algorithm=mappo_local")
     args = parser.parse_args(argv)
     if args.code is not None and not (Path(args.code) / "torchrl_decimsap").is_dir():
         parser.exit(2, f"error: --code {args.code} holds no torchrl_decimsap package (a checkout of this project)\n")
     try:
-        continue_sweep(args.overrides, args.exports, args.code, args.export, args.dry_run, args.prefix)
+        continue_sweep(args.overrides, args.exports, args.code, args.export, args.dry_run, args.prefix,
+                       leave_out=args.leave_out)
     except (RunRefused, ExportRefused, FileNotFoundError, ValueError) as error:
         parser.exit(1, f"error: {error}\n")
 
