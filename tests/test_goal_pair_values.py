@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from torchrl_decimsap.goals import GoalSpace
-from torchrl_decimsap.training.goal_pair_values import goal_pair_values, main, pair_categories
+from torchrl_decimsap.training.goal_pair_values import format_methods, goal_pair_values, main, pair_categories
 
 TINY = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "algorithm.minibatch_size=16",
         "algorithm.epochs=1", "total_frames=64", "eval_every=2", "eval_episodes=1", "eval_authors=false",
@@ -83,6 +83,8 @@ def test_only_critics_that_see_the_partners_goal_value_pairs_apart(tmp_path, coo
     assert set(out["by_category"]) <= {"individual", "same", "overlapping_cooperative", "overlapping_individual",
                                        "disjoint_individual"}
     assert sum(row["pairs"] for row in out["by_category"].values()) == 36
+    row = format_methods([out, out]).splitlines()[-1]  # one row per method, means over its runs
+    assert row.startswith(f"| {coordinator}, {algorithm} | 0, 0 | {out['partner_spread']:.3f} |")
 
 
 def test_the_command_refuses_a_run_without_a_checkpoint_before_writing(tmp_path, capsys):

@@ -134,6 +134,27 @@ def format_table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def format_methods(results: list[dict]) -> str:
+    """One markdown row per method (coordinator, algorithm) over its runs: the mean value / mean own reward per
+    class of pairs, and the partner spread (means over the runs; the runs' seeds named)."""
+    methods: dict[tuple, list[dict]] = {}
+    for r in results:
+        methods.setdefault((r["method"]["coordinator"], r["method"]["algorithm"]), []).append(r)
+    cats = [c for c in CATEGORIES if any(c in r["by_category"] for r in results)]
+    lines = ["| method | seeds | partner spread | " + " | ".join(f"{c}: value / reward" for c in cats) + " |",
+             "|---|---|---|" + "---|" * len(cats)]
+    mean = lambda xs: sum(xs) / len(xs)  # noqa: E731
+    for (coordinator, algorithm), runs in methods.items():
+        cells = []
+        for c in cats:
+            rows = [r["by_category"][c] for r in runs if c in r["by_category"]]
+            cells.append(f"{mean([x['value'] for x in rows]):.3f} / {mean([x['reward'] for x in rows]):.3f}")
+        seeds = ", ".join(str(r["seed"]) for r in runs)
+        lines.append(f"| {coordinator}, {algorithm} | {seeds} | {mean([r['partner_spread'] for r in runs]):.3f} | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m torchrl_decimsap.training.goal_pair_values", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -155,6 +176,8 @@ def main(argv: list[str] | None = None) -> None:
         results.append(result)
         print(f"{d} ({result['method']['coordinator']}, {result['method']['algorithm']}, seed {result['seed']}):")
         print(format_table(result) + "\n")
+    if len(results) > 1:
+        print("Per method (means over its runs):\n" + format_methods(results))
     if args.out is not None:
         tmp = args.out.with_name(args.out.name + ".tmp")
         tmp.write_text(json.dumps(results))
@@ -165,4 +188,4 @@ if __name__ == "__main__":
     main()
 
 
-__all__ = ["CATEGORIES", "goal_pair_values", "pair_categories", "summarize"]
+__all__ = ["CATEGORIES", "format_methods", "goal_pair_values", "pair_categories", "summarize"]
