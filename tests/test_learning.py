@@ -46,8 +46,8 @@ SETTINGS = [f"env.layout={LAYOUT}", "env.max_steps=30", "env.goal_set=individual
             "checkpoint_every=1000", "logger=none", "progress=false"]
 
 
-def eval_reward(run_dir, seed, batches, workers) -> float:
-    cfg = compose_config(SETTINGS + [f"collector.workers={workers}", f"seed={seed}", f"total_frames={batches * BATCH}", f"eval_every={batches}",
+def eval_reward(run_dir, seed, batches, workers, algorithm="ippo") -> float:
+    cfg = compose_config(SETTINGS + [f"algorithm={algorithm}", f"collector.workers={workers}", f"seed={seed}", f"total_frames={batches * BATCH}", f"eval_every={batches}",
                                      f"run_dir={run_dir}"])
     train(cfg)
     evals = [r for r in read_metrics(run_dir) if r.get("eval/reward_normalized") is not None]
@@ -55,9 +55,9 @@ def eval_reward(run_dir, seed, batches, workers) -> float:
     return evals[-1]["eval/reward_normalized"]
 
 
-def learning_gain(tmp_path, seed, workers=0) -> tuple[float, float]:
-    start = eval_reward(tmp_path / f"start{seed}", seed, 1, workers)
-    end = eval_reward(tmp_path / f"end{seed}", seed, BATCHES, workers)
+def learning_gain(tmp_path, seed, workers=0, algorithm="ippo") -> tuple[float, float]:
+    start = eval_reward(tmp_path / f"start{seed}", seed, 1, workers, algorithm)
+    end = eval_reward(tmp_path / f"end{seed}", seed, BATCHES, workers, algorithm)
     return start, end
 
 
@@ -67,4 +67,13 @@ def test_ppo_improves_the_evaluation_reward(tmp_path, seed, workers):
     the success rate: both agents get 1/beta when either touches the goal's strip, the best group reward is
     2/beta, so each episode scores 1 or 0 and the measure is the share of the 128 evaluation episodes solved."""
     start, end = learning_gain(tmp_path, seed, workers)
+    assert end - start > MARGIN, (start, end)
+
+
+@pytest.mark.parametrize("algorithm", ["mappo", "mappo_local"])
+def test_ctde_critics_learn_too(tmp_path, algorithm):
+    """The same gain through the CTDE critics (seed 0, in-process collection; measured 2026-12-24: mappo 0.070 ->
+    0.672, mappo_local 0.148 -> 0.922). A critic that reads the agent's own action still gained 0.41 here on this
+    easy world (and nothing in 15 M env steps of study e'): ``tests/test_ctde_critics.py`` tests that directly."""
+    start, end = learning_gain(tmp_path, 0, 0, algorithm)
     assert end - start > MARGIN, (start, end)
