@@ -13,7 +13,7 @@ Critic inputs per algorithm (``("agents", "critic_input")`` is built by :func:`a
   action, which SPEC 5's wording names: a critic that reads the agent's own action is Q(s, a), and as PPO's
   baseline it cancels that action's advantage, so nothing is learned (measured: RESULTS.md, study e').
 
-No critic reads the agent's own action (``tests/test_learners.py``).
+No critic reads the agent's own action (``tests/test_ctde_critics.py``).
 
 With a population (``population=P``) every member has its own actor and critic: the networks are
 :class:`~.population_mlp.PopulationMLP` (P stacked MLPs) that also read ``("agents", "member")`` and route every
