@@ -21,6 +21,8 @@ version :data:`VERSION`) holding
 - ``cross_play``: a population run's ``cross_play.json`` (null cells on the diagonal); null without one.
 - ``roles``: a population run's ``roles.json`` (who takes which landmark of each cooperative goal; null cells on
   the diagonal); null without one (and absent from older exports).
+- ``sampler``: the goal sampler's state at the run's last checkpoint (:mod:`.goal_sampling`: counts, shares,
+  probabilities, learning progress per agent and goal); absent for a uniform sampler (and from older exports).
 
 Tables of rows are column-wise (``{"columns": {key: [value per row]}}``, null where a row has no value or NaN);
 every float of the rows, aggregates, curves, summary and snapshots is rounded to 4 significant digits (the config
@@ -147,6 +149,7 @@ def export_record(run: Run, stride: int = STRIDE, name: str | None = None) -> di
         "snapshots": matrices,
         "cross_play": round_sig(run.cross_play),
         "roles": round_sig(run.roles),
+        **({"sampler": round_sig(run.sampler)} if run.sampler is not None else {}),  # older exports stay as they were
     }
 
 
@@ -191,7 +194,8 @@ def load_export(path: str | Path) -> Run:
                finished=record["status"]["finished"], provenance=record["provenance"]["starts"], source="export",
                name=record["name"], stride=record["train"]["stride"], aggregates=record.get("aggregates") or {},
                smoothed=record["coevolution"]["columns"], matrices=matrices,
-               cross_play=_nan_cells(record.get("cross_play")), roles=_nan_roles(record.get("roles")))
+               cross_play=_nan_cells(record.get("cross_play")), roles=_nan_roles(record.get("roles")),
+               sampler=record.get("sampler"))
 
 
 def _nan_cells(table: dict | None) -> dict | None:

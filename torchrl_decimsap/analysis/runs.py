@@ -93,6 +93,8 @@ class Run:
     """A population run's cross-play tables (``cross_play.json``, :mod:`..training.cross_play`); None without."""
     roles: dict | None = None
     """A population run's roles in the cooperative goals (``roles.json``, :mod:`..training.roles`); None without."""
+    sampler: dict | None = None
+    """The goal sampler's state at the last checkpoint (:mod:`.goal_sampling`); None for a uniform sampler."""
 
     def __post_init__(self):
         self.name = self.name or Path(self.path).name
@@ -190,8 +192,10 @@ def load_run_dir(path: str | Path) -> Run:
     rows = read_metrics(path)
     cross = json.loads((path / "cross_play.json").read_text()) if (path / "cross_play.json").exists() else None
     roles = json.loads((path / "roles.json").read_text()) if (path / "roles.json").exists() else None
+    from .goal_sampling import sampler_state
+
     return Run(path, config, rows, summary or {}, finished=_finished(config, summary, rows), provenance=provenance,
-               cross_play=cross, roles=roles)
+               cross_play=cross, roles=roles, sampler=sampler_state(path, config))
 
 
 def run_dirs(root: str | Path) -> list[Path]:

@@ -1,0 +1,50 @@
+"""Goal sampling by learning progress in the report (analysis/goal_sampling.py): the sampler's state read from a
+run's last checkpoint counts every training episode, survives the export, and the report's table says which goals
+the agents trained on."""
+
+import pytest
+import torch
+from fake_runs import fake_run
+from test_runs import TINY
+
+from torchrl_decimsap.analysis.export import export_runs, load_export
+from torchrl_decimsap.analysis.goal_sampling import goal_sampling_lines
+from torchrl_decimsap.analysis.runs import load_run_dir
+from torchrl_decimsap.hydra_config import compose_config
+from torchrl_decimsap.samplers import LearningProgressSampler
+from torchrl_decimsap.training import train
+
+
+def test_the_samplers_state_counts_every_training_episode_and_survives_the_export(tmp_path):
+    lp = tmp_path / "sweep" / "0_lp"
+    train(compose_config(TINY + [f"run_dir={lp}", "sampler=learning_progress", "sampler.window=2",
+                                 "coordinator=independent"]))
+    run = load_run_dir(lp)
+    s = run.sampler
+    episodes = sum(r.get("train/episodes") or 0 for r in run.rows)
+    assert episodes > 10 and s["frames"] == run.frames
+    assert [sum(c) for c in s["counts"]] == [episodes, episodes]  # every agent's every training episode
+    assert all(sum(row) == pytest.approx(1.0) for row in s["share"] + s["probs"])
+    assert min(min(row) for row in s["probs"]) >= 0.4 / 6 - 1e-9  # eps uniform under every goal
+    back = load_export(export_runs([tmp_path / "sweep"], tmp_path / "out")[0][0]).sampler
+    assert back["counts"] == s["counts"] and back["probs"][0][0] == pytest.approx(s["probs"][0][0], rel=1e-3)
+    line = goal_sampling_lines([run])[-1]
+    assert line.startswith("| 0_lp | ") and line.count("|") == 8
+    uniform = tmp_path / "uniform"
+    train(compose_config(TINY + [f"run_dir={uniform}"]))
+    assert load_run_dir(uniform).sampler is None and goal_sampling_lines([load_run_dir(uniform)]) == []
+
+
+def test_the_table_by_hand():
+    """Two agents on 3 landmarks (goals 100, 010, 001, 110, 101, 011): the shares averaged over agents, the
+    individual goals' share beside uniform's 0.5, the probabilities and learning progress from the sampler."""
+    sampler = LearningProgressSampler(2, 6, eps=0.4, window=1)
+    sampler.history[0, 0] = torch.tensor([0.0, 1.0])  # agent 0, goal 100: learning progress 1; all else 0
+    sampler.counts[:] = 2
+    run = fake_run("r", {}, strategy="independent", layout="landmarks3")
+    counts = [[4, 2, 2, 0, 0, 0], [2, 2, 2, 2, 1, 1]]
+    run.sampler = {"frames": 400, "counts": counts, "share": [[c / sum(row) for c in row] for row in counts],
+                   "probs": sampler.probs().tolist(), "learning_progress": sampler.learning_progress().tolist()}
+    assert goal_sampling_lines([run])[-1] == (
+        "| r | independent | 0.0 M | 0.350 0.225 0.225 0.100 0.050 0.050 | 0.800 (0.500) | "
+        "0.417 0.117 0.117 0.117 0.117 0.117 | 0.500 0.000 0.000 0.000 0.000 0.000 |")

@@ -1,0 +1,89 @@
+"""Which goals a run's agents sampled, when they sample by learning progress (paper appendix "Learning progress
+for sampling goals"; the sampler: :class:`~torchrl_decimsap.samplers.LearningProgressSampler`, SPEC 5).
+
+The paper's finding is that learning progress "did not improve the performance of the independent baseline"
+and that its estimates are so noisy that goals are sampled "relatively randomly, certainly not showing a
+curriculum from individual to cooperative goals". The training rows do not log the sampler, so this module reads
+its state from the run's last checkpoint (``checkpoint.pt``: the coordinator's ``sampler.*`` buffers) and keeps
+it in the export (:mod:`.run_record`, key ``sampler``):
+
+- ``counts`` ``[agents, goals]``: the training episodes each agent played with each goal over the whole run
+  (the goal it held, whichever strategy set it): ``share`` is each row divided by its sum;
+- ``probs``: the sampling distribution at the end (``eps`` uniform plus ``1 - eps`` in proportion to ``|LP|``);
+- ``learning_progress`` and ``competence`` at the end (the sampler's own estimates, over its last windows).
+
+Only runs whose sampler is not uniform carry it (a uniform sampler has no state). With one state at the end, a
+curriculum over time is not visible here; the share over the run says how far sampling departed from uniform.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from ..training.run_dir import CHECKPOINT
+
+SAMPLER = "sampler."
+"""The prefix of the sampler's buffers in the coordinator's state dict."""
+
+
+def sampler_state(run_dir: str | Path, config: dict) -> dict | None:
+    """The goal sampler's state at the run's last checkpoint, as plain lists (module docstring); None for a
+    uniform sampler, a run without a checkpoint, or a checkpoint without a sampler state."""
+    from ..config import SamplerConfig
+    from ..samplers import make_sampler
+
+    spec = config.get("sampler") or {}
+    if spec.get("name", "uniform") == "uniform" or not (Path(run_dir) / CHECKPOINT).exists():
+        return None
+    state = torch.load(Path(run_dir) / CHECKPOINT, map_location="cpu", weights_only=False)  # the run's own file
+    buffers = {k[len(SAMPLER):]: v for k, v in (state.get("coordinator") or {}).items() if k.startswith(SAMPLER)}
+    if not buffers:
+        return None
+    rows, goals = next(iter(buffers.values())).shape[:2]
+    sampler = make_sampler(spec["name"], rows, goals, **SamplerConfig(**spec).kwargs())
+    sampler.load_state_dict(buffers)
+    out = {"iteration": state.get("iteration"), "frames": state.get("frames"), "probs": sampler.probs().tolist()}
+    if hasattr(sampler, "counts"):
+        counts = sampler.counts.double()
+        out["counts"] = sampler.counts.tolist()
+        out["share"] = (counts / counts.sum(-1, keepdim=True).clamp(min=1)).tolist()
+    for name in ("learning_progress", "competence"):
+        if hasattr(sampler, name):
+            out[name] = getattr(sampler, name)().tolist()
+    return out
+
+
+def _mean_rows(table: list[list[float]]) -> list[float]:
+    return torch.tensor(table, dtype=torch.float64).mean(0).tolist()
+
+
+def goal_sampling_lines(runs: list) -> list[str]:
+    """The report's table "Goal sampling": per run with a sampler state, each goal's share of the training
+    episodes over the run, the individual goals' share together (uniform: their number over the goals), and
+    at the end each goal's sampling probability and learning progress (means over the run's agents)."""
+    from .aggregates import _goal_names
+
+    rows = [r for r in runs if getattr(r, "sampler", None)]
+    if not rows:
+        return []
+    names = _goal_names(rows[0])
+    lines = ["", "Goal sampling (samplers other than uniform; `analysis/goal_sampling.py`): per run, from its last "
+             "checkpoint, each goal's share of the agents' training episodes over the whole run (the goal each "
+             "agent held), the individual goals' share together, and at the end each goal's sampling probability "
+             "and learning progress (the sampler's own estimates; |LP| sets the probability); means over the "
+             "run's agents. Goals in the order " + ", ".join(f"`{n}`" for n in names) + ".", "",
+             "| run | method | env steps | share of episodes per goal | individual goals' share (uniform) | "
+             "sampling probability at the end | learning progress at the end |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        goal_names = _goal_names(r)
+        individual = [i for i, n in enumerate(goal_names) if n.count("1") == 1]
+        s = r.sampler
+        share = _mean_rows(s["share"]) if "share" in s else None
+        ind = f"{sum(share[i] for i in individual):.3f} ({len(individual) / len(goal_names):.3f})" if share else "n/a"
+        cell = lambda v: " ".join(f"{x:.3f}" for x in v)  # noqa: E731
+        lp = cell(_mean_rows(s["learning_progress"])) if "learning_progress" in s else "n/a"
+        lines.append(f"| {r.name} | {r.method} | {(s.get('frames') or 0) / 1e6:.1f} M | "
+                     f"{cell(share) if share else 'n/a'} | {ind} | {cell(_mean_rows(s['probs']))} | {lp} |")
+    return lines
