@@ -50,8 +50,9 @@ def test_separated_pairs_at_five_seeds():
     assert ordering("a", _row(0.1, 0.9, runs=5), "b", _row(0.5, 0.6, runs=4)) == "not separated at 5 / 4 seeds"
 
 
-def _run(name, finals, seed, strategy, alignment=0.5):
-    rows = [{"iteration": 1, "frames": 100, "train/alignment": alignment, "eval/reward_normalized": finals}]
+def _run(name, finals, seed, strategy, alignment=0.5, training=None):
+    rows = [{"iteration": 1, "frames": 100, "train/alignment": alignment, "eval/reward_normalized": finals,
+             "train/reward_normalized": training}]
     config = {"seed": seed, "total_frames": 100, "beta": 2.0, "coordinator": {"strategy": strategy},
               "env": {"layout": "landmarks3", "goal_set": "all", "n_agents": 2}}
     return Run(Path(name), config, rows, {"frames": 100, "wall_time_s": 1.0}, method=strategy, provenance=[])
@@ -60,8 +61,9 @@ def _run(name, finals, seed, strategy, alignment=0.5):
 def test_the_report_lines_from_real_intervals():
     """Through method_table's bootstrap: 3 seeds far apart are ordered, 3 seeds that interleave are not, and an
     unfinished group takes no part."""
-    groups = {"low": [_run(f"l{s}", 0.30 + 0.01 * s, s, "independent", 0.04 + 0.01 * s) for s in range(3)],
-              "high": [_run(f"h{s}", 0.90 + 0.01 * s, s, "centralized", 1.0) for s in range(3)],
+    groups = {"low": [_run(f"l{s}", 0.30 + 0.01 * s, s, "independent", 0.04 + 0.01 * s, 0.5 - 0.1 * s)
+                      for s in range(3)],  # training reward 0.5, 0.4, 0.3: interleaves with mixed's, below high's
+              "high": [_run(f"h{s}", 0.90 + 0.01 * s, s, "centralized", 1.0, 0.9 + 0.01 * s) for s in range(3)],
               "mixed": [_run(f"m{s}", v, s, "gcg", a) for s, (v, a) in enumerate(((0.29, 0.9), (0.95, 1.0),
                                                                                    (0.6, 0.97)))]}
     table = method_table(groups, reps=200)
@@ -70,7 +72,7 @@ def test_the_report_lines_from_real_intervals():
     lines = ordering_lines(table)
     body = {line.split(" | ")[0][2:]: line for line in lines if line.startswith("| ") and " vs " in line}
     assert set(body) == {"low vs high", "low vs mixed", "high vs mixed"}  # the unfinished group is left out
-    assert "paper" not in lines[3] and "training alignment" in lines[3]
+    assert "paper" not in lines[3] and "training alignment" in lines[3] and "training reward" in lines[3]
     cells = {pair: line.split(" | ") for pair, line in body.items()}  # pair, ours, its intervals, authors', ...
     assert cells["low vs high"][1] == "**low < high**" and cells["low vs high"][5] == "**low < high**"
     assert cells["low vs mixed"][1] == "not separated at 3 seeds" and cells["low vs mixed"][5] == "**low < mixed**"
@@ -80,6 +82,10 @@ def test_the_report_lines_from_real_intervals():
     # at 3 seeds the IQM is the mean (a quarter of 3 trims nothing)
     assert cells["low vs mixed"][6].startswith("0.050 [0.040, 0.060] / 0.957 [0.900, 1.000]")
     assert body["low vs high"].count("n/a (0 / 0 seeds; 3 needed)") == 1  # no authors' measure logged
+    # the training reward on its own intervals: low 0.3-0.5 below high 0.90-0.92; mixed logged none (None): n/a
+    assert cells["low vs high"][7] == "**low < high**"
+    assert cells["low vs high"][8].startswith("0.400 [0.300, 0.500] / 0.910 [0.900, 0.920]")
+    assert cells["low vs mixed"][7] == "n/a (3 / 0 seeds; 3 needed)" and table["mixed"]["training_runs"] == 0
     assert ordering_lines({"low": table["low"], "late": table["late"]}) == []  # one finished method: no table
 
 

@@ -36,10 +36,12 @@ touching (``[0.956, 1.000]`` against ``[1.000, 1.000]``) are not separated, even
 MEASURES = {"ours": "", "authors": "authors_"}
 """A measure's prefix of the keys of a :func:`.report.method_table` row (``iqm_low``, ``authors_iqm_low``...)."""
 
-FINAL_MEASURES = {**MEASURES, "alignment": "alignment_"}
+FINAL_MEASURES = {**MEASURES, "alignment": "alignment_", "training": "training_"}
 """The final numbers' table adds the training alignment over the last 20 iterations (the paper's claims 2, 5 and
-6 are about it: ``alignment_iqm_low``...). The over-the-budget table keeps the two evaluation measures: an export
-precomputes alignment at a quarter, half, three quarters and the end only (:data:`.aggregates.FRACTIONS`)."""
+6 are about it: ``alignment_iqm_low``...) and the training normalised reward over the same iterations (the
+paper's training figures, e.g. of the recurrent baseline: ``training_iqm_low``...). The over-the-budget table
+keeps the two evaluation measures: an export precomputes training values at a quarter, half, three quarters and
+the end only (:data:`.aggregates.FRACTIONS`)."""
 
 
 def chance_of_separation(n: int) -> float:
@@ -103,11 +105,12 @@ def ordering_lines(table: dict[str, dict], min_seeds: int = MIN_SEEDS) -> list[s
              "these intervals are the ranges of the values: two methods of one distribution would be ordered with "
              f"probability {chance_of_separation(3):.2f} at 3 + 3 seeds, {chance_of_separation(4):.2f} at 4 + 4, "
              f"{chance_of_separation(5):.3f} at 5 + 5, with no correction over the pairs and measures. Training "
-             "alignment is over each run's last 20 iterations; centralized's (1) and the aligned baselines' (their "
-             "target) are set by construction:", "",
+             "alignment and the training normalised reward are over each run's last 20 iterations; centralized's "
+             "alignment (1) and the aligned baselines' (their target) are set by construction:", "",
              "| pair | ours | intervals (ours) | authors' measure | intervals (authors') | training alignment | "
-             "intervals (alignment) |" + (" paper's means (authors' measure) |" if paper else ""),
-             "|---|---|---|---|---|---|---|" + ("---|" if paper else "")]
+             "intervals (alignment) | training reward | intervals (training reward) |"
+             + (" paper's means (authors' measure) |" if paper else ""),
+             "|---|---|---|---|---|---|---|---|---|" + ("---|" if paper else "")]
     for a, b in combinations(done, 2):
         ra, rb = done[a], done[b]
         cells = [f"{name[a]} vs {name[b]}"]

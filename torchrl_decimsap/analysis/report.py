@@ -65,12 +65,18 @@ def over_time_table(groups: dict[str, list[Run]]) -> list[str]:
     return lines
 
 
+TRAINING_KEY = "train/reward_normalized"
+"""The training measure beside the evaluation's: the normalised reward of the training episodes (SPEC 6)."""
+
+
 def method_table(groups: dict[str, list[Run]], reps: int = 2000) -> dict[str, dict]:
     """Per group (:func:`.runs.by_method`): the final evaluation normalised reward (IQM with its CI, mean, std
     over seeds; :func:`.statistics.interval_estimates`), training alignment over the last 20 iterations (mean,
     std), final evaluation specialization, mean env steps reached and wall time, and how many seeds finished.
     Beside it the final authors' measure (SPEC 6; ``authors_*``, over the runs that logged it, ``authors_runs``),
     the IQM interval of the training alignment (``alignment_iqm``, ``alignment_iqm_low``... ``alignment_runs``)
+    and of the training normalised reward over the last 20 iterations (``training_iqm``... ``training_runs``; the
+    paper's training figures; :data:`TRAINING_KEY`)
     and, where the paper has a number for the method (:func:`.paper.paper_reference`, SPEC 8), that number
     (``paper``) and per run ``(seed, env steps or None, highest value)`` of :func:`.paper.first_reach`."""
     stats = interval_estimates({m: np.array([final(r, "eval/reward_normalized") for r in rs])
@@ -81,6 +87,9 @@ def method_table(groups: dict[str, list[Run]], reps: int = 2000) -> dict[str, di
     aligned = {m: np.array([v for v in (_mean_last(r, "train/alignment") for r in rs) if v == v])
                for m, rs in groups.items()}
     alignment_stats = interval_estimates({m: v for m, v in aligned.items() if v.size}, reps=reps)
+    trained = {m: np.array([v for v in (_mean_last(r, TRAINING_KEY) for r in rs) if v == v])
+               for m, rs in groups.items()}
+    training_stats = interval_estimates({m: v for m, v in trained.items() if v.size}, reps=reps)
     nan = {k: float("nan") for k in ("iqm", "iqm_low", "iqm_high", "mean", "std")}
     methods: dict[str, list[Run]] = {}
     for rs in groups.values():
@@ -96,6 +105,8 @@ def method_table(groups: dict[str, list[Run]], reps: int = 2000) -> dict[str, di
                   "authors_runs": int(authors[m].size), "paper": paper,
                   **{f"alignment_{k}": v for k, v in alignment_stats.get(m, nan).items()
                      if k not in ("runs", "mean", "std")}, "alignment_runs": int(aligned[m].size),
+                  **{f"training_{k}": v for k, v in training_stats.get(m, nan).items() if k != "runs"},
+                  "training_runs": int(trained[m].size),
                   "first_reach": None if paper is None else
                   [(r.config.get("seed"), *first_reach(r, paper[0])) for r in rs],
                   "specialization": _nan_stats([final(r, "eval/specialization") for r in rs])[0],
