@@ -28,6 +28,9 @@ report both_goals_ctde_local docs/results/both_goals_ctde_local/
 for study in recurrent learning_progress; do  # once their runs are exported
   if compgen -G "docs/results/$study/*.run.json.gz" > /dev/null; then report "$study" "docs/results/$study/"; fi
 done
+if compgen -G "docs/results/recurrent/*.run.json.gz" > /dev/null; then  # GRU beside the feedforward runs of 15 M
+  report recurrent_vs_feedforward docs/results/recurrent/ docs/results/both_goals_ctde/ --where algorithm=ippo
+fi
 report population docs/results/population/ --where total_frames=30000000
 nice "$py" -m torchrl_decimsap.analysis.compare_studies docs/results/main_6landmarks/ docs/results/main_3landmarks/ \
   --also-second docs/results/beta/ --where beta=2 --out docs/results/main_6_vs_3_landmarks.md
