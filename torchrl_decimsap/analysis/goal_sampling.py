@@ -59,6 +59,10 @@ def _mean_rows(table: list[list[float]]) -> list[float]:
     return torch.tensor(table, dtype=torch.float64).mean(0).tolist()
 
 
+def _cell(values: list[float]) -> str:
+    return " ".join(f"{x:.3f}" for x in values)
+
+
 def goal_sampling_lines(runs: list) -> list[str]:
     """The report's table "Goal sampling": per run with a sampler state, each goal's share of the training
     episodes over the run, the individual goals' share together (uniform: their number over the goals), and
@@ -82,8 +86,7 @@ def goal_sampling_lines(runs: list) -> list[str]:
         s = r.sampler
         share = _mean_rows(s["share"]) if "share" in s else None
         ind = f"{sum(share[i] for i in individual):.3f} ({len(individual) / len(goal_names):.3f})" if share else "n/a"
-        cell = lambda v: " ".join(f"{x:.3f}" for x in v)  # noqa: E731
-        lp = cell(_mean_rows(s["learning_progress"])) if "learning_progress" in s else "n/a"
+        lp = _cell(_mean_rows(s["learning_progress"])) if "learning_progress" in s else "n/a"
         lines.append(f"| {r.name} | {r.method} | {(s.get('frames') or 0) / 1e6:.1f} M | "
-                     f"{cell(share) if share else 'n/a'} | {ind} | {cell(_mean_rows(s['probs']))} | {lp} |")
+                     f"{_cell(share) if share else 'n/a'} | {ind} | {_cell(_mean_rows(s['probs']))} | {lp} |")
     return lines
