@@ -15,7 +15,7 @@ from torchrl_decimsap.coordination import (
     p_for_alignment,
 )
 from torchrl_decimsap.coordination.standin import play
-from torchrl_decimsap.measures import alignment, message_entropy, per_goal_alignment, per_goal_reward
+from torchrl_decimsap.measures import alignment, message_entropy, per_goal_alignment, per_goal_reward, per_goal_share
 from torchrl_decimsap.samplers import LearningProgressSampler, UniformSampler, make_sampler
 
 
@@ -144,6 +144,9 @@ def test_measures_by_hand():
     reward = torch.tensor([[1.0, 1.0], [0.0, 0.0], [0.5, 0.5], [0.5, 0.0]])
     pgr = per_goal_reward(goal, reward, gs)
     assert pgr["110"] == pytest.approx(2 / 3) and pgr["100"] == 0.5 and math.isnan(per_goal_reward(goal[:1], reward[:1], gs)["010"])
+    share = per_goal_share(goal, gs)  # 8 goals held: "110" three times, "100" twice, "001" never
+    assert share == pytest.approx({"100": 2 / 8, "010": 1 / 8, "001": 0.0, "110": 3 / 8, "101": 1 / 8, "011": 1 / 8})
+    assert all(math.isnan(v) for v in per_goal_share(goal[:0], gs).values())
     assert message_entropy(torch.tensor([[1, 1], [1, 1], [2, 2], [2, 2]])) == pytest.approx(math.log(2))
     assert message_entropy(torch.tensor([[3, 3]] * 5)) == 0.0
 

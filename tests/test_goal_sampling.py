@@ -8,7 +8,7 @@ from fake_runs import fake_run
 from test_runs import TINY
 
 from torchrl_decimsap.analysis.export import export_runs, load_export
-from torchrl_decimsap.analysis.goal_sampling import goal_sampling_lines
+from torchrl_decimsap.analysis.goal_sampling import goal_sampling_lines, individual_share_by_part, practice_over_time_lines
 from torchrl_decimsap.analysis.runs import load_run_dir
 from torchrl_decimsap.hydra_config import compose_config
 from torchrl_decimsap.samplers import LearningProgressSampler
@@ -30,6 +30,9 @@ def test_the_samplers_state_counts_every_training_episode_and_survives_the_expor
     assert back["counts"] == s["counts"] and back["probs"][0][0] == pytest.approx(s["probs"][0][0], rel=1e-3)
     line = goal_sampling_lines([run])[-1]
     assert line.startswith("| 0_lp | ") and line.count("|") == 8
+    logged = [sum(r[f"train/goal/{g}/share"] * r["train/episodes"] * 2 for g in ("100", "010", "001"))
+              for r in run.train_rows() if r["train/episodes"]]  # the logged shares, back to counts of individual goals held
+    assert sum(logged) == pytest.approx(sum(sum(c[:3]) for c in s["counts"]))  # = the sampler's own counts
     uniform = tmp_path / "uniform"
     train(compose_config(TINY + [f"run_dir={uniform}"]))
     assert load_run_dir(uniform).sampler is None and goal_sampling_lines([load_run_dir(uniform)]) == []
@@ -48,3 +51,19 @@ def test_the_table_by_hand():
     assert goal_sampling_lines([run])[-1] == (
         "| r | independent | 0.0 M | 0.350 0.225 0.225 0.100 0.050 0.050 | 0.800 (0.500) | "
         "0.417 0.117 0.117 0.117 0.117 0.117 | 0.500 0.000 0.000 0.000 0.000 0.000 |")
+
+
+def test_the_individual_goals_share_by_fifth_of_training():
+    """Ten training rows of 3 landmarks, individual goals 0.8 of the episodes in the first two and 0.2 after:
+    the fifths' means by hand; a run without the logged share (made before it) gets no row."""
+    run = fake_run("r", {}, strategy="independent", layout="landmarks3")
+    shares = [0.8] * 2 + [0.2] * 8
+    run.rows = [{"iteration": i, "frames": 100 * (i + 1), "train/alignment": 0.1,
+                 **{f"train/goal/{g}/share": s / 3 for g in ("100", "010", "001")},
+                 **{f"train/goal/{g}/share": (1 - s) / 3 for g in ("110", "101", "011")}}
+                for i, s in enumerate(shares)]
+    assert individual_share_by_part(run) == pytest.approx([0.8, 0.2, 0.2, 0.2, 0.2])
+    assert practice_over_time_lines([run])[-1] == "| r | independent | 0.0 M | 0.800 | 0.200 | 0.200 | 0.200 | 0.200 | 0.500 |"
+    for r in run.rows:
+        del r["train/goal/100/share"]
+    assert individual_share_by_part(run) is None and practice_over_time_lines([run]) == []

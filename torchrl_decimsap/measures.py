@@ -94,6 +94,16 @@ def per_goal_alignment(goal_index: torch.Tensor, goal_space: GoalSpace) -> dict[
     return out
 
 
+def per_goal_share(goal_index: torch.Tensor, goal_space: GoalSpace) -> dict[str, float]:
+    """Per goal: the share of the finished episodes' goals ``[E, N]`` (every agent's) that are it (NaN without an
+    episode): what the agents practised, 1/G each under uniform sampling up to episode lengths (a goal solved
+    quickly finishes more episodes), and how a learned sampler (learning progress, SPEC 4; SPEC 7) moves it."""
+    if goal_index.numel() == 0:
+        return {name: math.nan for name in goal_space.names}
+    counts = torch.bincount(goal_index.reshape(-1).cpu(), minlength=len(goal_space.names)).double()
+    return dict(zip(goal_space.names, (counts / goal_index.numel()).tolist()))
+
+
 def per_goal_reward(goal_index: torch.Tensor, episode_reward: torch.Tensor, goal_space: GoalSpace) -> dict[str, float]:
     """Per goal: mean episode reward of the agents that held it (NaN when nobody did)."""
     out = {}
@@ -139,7 +149,7 @@ def authors_normalized_reward(group_reward: torch.Tensor, episodes: torch.Tensor
 def training_measures(batch: TensorDictBase, goal_space: GoalSpace, prefix: str = "train/",
                       n_members: int | None = None) -> dict[str, float]:
     """All SPEC 7 measures of a batch, named as in ``metrics.jsonl`` (``train/alignment``,
-    ``train/goal/<bits>/alignment``, ``train/goal/<bits>/reward``, ...); ``n_members``: with a population, its
+    ``train/goal/<bits>/alignment``, ``train/goal/<bits>/reward``, ``train/goal/<bits>/share``, ...); ``n_members``: with a population, its
     size (adds ``train/pair/<a>-<b>/alignment``)."""
     eps = finished_episodes(batch)
     out: dict[str, float] = {f"{prefix}episodes": float(eps.batch_size[0])}
@@ -156,6 +166,8 @@ def training_measures(batch: TensorDictBase, goal_space: GoalSpace, prefix: str 
         out[f"{prefix}goal/{name}/alignment"] = value
     for name, value in per_goal_reward(goal, reward, goal_space).items():
         out[f"{prefix}goal/{name}/reward"] = value
+    for name, value in per_goal_share(goal, goal_space).items():
+        out[f"{prefix}goal/{name}/share"] = value
     if n_members is not None:
         for name, value in pair_alignment(goal, eps.get("member"), goal_space, n_members).items():
             out[f"{prefix}pair/{name}/alignment"] = value

@@ -13,7 +13,10 @@ it in the export (:mod:`.run_record`, key ``sampler``):
 - ``learning_progress`` and ``competence`` at the end (the sampler's own estimates, over its last windows).
 
 Only runs whose sampler is not uniform carry it (a uniform sampler has no state). With one state at the end, a
-curriculum over time is not visible here; the share over the run says how far sampling departed from uniform.
+curriculum over time is not visible in it; the share over the run says how far sampling departed from uniform.
+Runs made since training logs ``train/goal/<bits>/share`` (each goal's share of a batch's finished episodes,
+:func:`~torchrl_decimsap.measures.per_goal_share`) show it over time: :func:`practice_over_time_lines`, the
+individual goals' share in each fifth of training, for every sampler (uniform is the control).
 """
 
 from __future__ import annotations
@@ -89,4 +92,48 @@ def goal_sampling_lines(runs: list) -> list[str]:
         lp = _cell(_mean_rows(s["learning_progress"])) if "learning_progress" in s else "n/a"
         lines.append(f"| {r.name} | {r.method} | {(s.get('frames') or 0) / 1e6:.1f} M | "
                      f"{_cell(share) if share else 'n/a'} | {ind} | {_cell(_mean_rows(s['probs']))} | {lp} |")
+    return lines
+
+
+FIFTHS = 5
+"""Parts of training in :func:`practice_over_time_lines`."""
+
+
+def individual_share_by_part(run, parts: int = FIFTHS) -> list[float] | None:
+    """The individual goals' share of the finished training episodes' goals in each of ``parts`` equal parts of
+    the run's training rows (the mean of ``train/goal/<bits>/share`` summed over individual goals, rows without
+    an episode left out); None for a run that does not log the share or has no individual goal."""
+    from .aggregates import _goal_names
+
+    individual = [n for n in _goal_names(run) if n.count("1") == 1]
+    keys = [f"train/goal/{n}/share" for n in individual]
+    rows = [r for r in run.train_rows() if all(r.get(k) is not None for k in keys)]
+    if not individual or len(rows) < parts:
+        return None
+    bounds = [round(i * len(rows) / parts) for i in range(parts + 1)]
+    return [sum(sum(r[k] for k in keys) for r in rows[a:b]) / (b - a) for a, b in zip(bounds, bounds[1:])]
+
+
+def practice_over_time_lines(runs: list) -> list[str]:
+    """The report's table "Goals practised over training": per run that logs ``train/goal/<bits>/share``, the
+    individual goals' share of the training episodes in each fifth of its training (a curriculum from individual
+    to cooperative goals, the paper's question, would show a share falling from above the uniform value)."""
+    from .aggregates import _goal_names
+
+    rows = [(r, individual_share_by_part(r)) for r in runs]
+    rows = [(r, parts) for r, parts in rows if parts]
+    if not rows:
+        return []
+    lines = ["", "Goals practised over training (`analysis/goal_sampling.py`): per run, the individual goals' share "
+             "of its finished training episodes' goals (every agent's) in each fifth of its training rows, beside "
+             "their number over the goals (what uniform sampling gives before episode lengths: a goal solved "
+             "quickly finishes more episodes). A curriculum from individual to cooperative goals would show the "
+             "share falling from above that value.", "",
+             "| run | method | env steps | " + " | ".join(f"fifth {i + 1}" for i in range(FIFTHS)) +
+             " | individual goals / goals |", "|---|---|---|" + "---|" * FIFTHS + "---|"]
+    for r, parts in rows:
+        names = _goal_names(r)
+        n_ind = sum(n.count("1") == 1 for n in names)
+        lines.append(f"| {r.name} | {r.method} | {r.frames / 1e6:.1f} M | " + " | ".join(f"{x:.3f}" for x in parts)
+                     + f" | {n_ind / len(names):.3f} |")
     return lines

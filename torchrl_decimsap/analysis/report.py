@@ -18,7 +18,8 @@ reaches it), the pairs of methods whose intervals separate in either measure (:m
 those of the authors' measure), specialization per method, the co-evolution of alignment
 and reward per cooperative goal (gcg and independent), the gcg matrices early / middle / end for every seed (``--matrix-seeds`` picks some), and
 each gcg run's misread goals at the end by what they pay (:mod:`.misreadings`), and for a sampler other than
-uniform which goals the agents trained on (:mod:`.goal_sampling`). ``--where
+uniform which goals the agents trained on, and for runs that log ``train/goal/<bits>/share`` the individual
+goals' share of the training episodes in each fifth of training (:mod:`.goal_sampling`). ``--where
 FIELD=VALUE`` keeps only the matching runs (e.g. one beta of a sweep over schedules and betas).
 """
 
@@ -35,7 +36,7 @@ from .orderings import ordering_lines, over_time_lines  # noqa: E402
 from .per_run import per_run_lines  # noqa: E402
 from .provenance_lines import branches_lines, provenance_line  # noqa: E402
 from .roles_report import role_lines  # noqa: E402
-from .goal_sampling import goal_sampling_lines  # noqa: E402
+from .goal_sampling import goal_sampling_lines, practice_over_time_lines  # noqa: E402
 from .population_report import cross_play_lines, lexicon_growth_lines, population_lines  # noqa: E402
 from .aggregates import (FRACTIONS, _goal_names, _mean_last, _nan_stats, at_fraction, coevolution,  # noqa: E402,F401
                          coevolution_keys, final, snapshot_at, snapshots)
@@ -217,6 +218,7 @@ def write_report(roots: list[str | Path], out: str | Path = "report.md", reps: i
     lines += population_lines(groups) + lexicon_growth_lines(groups) + cross_play_lines(groups, figures)
     lines += role_lines(groups)
     lines += goal_sampling_lines(runs)
+    lines += practice_over_time_lines(runs)
     lines += misreading_lines(runs)
     lines += ["", "Over time (mean over seeds; alignment averaged over the last 10 iterations before each point, "
               "evaluation the last one):", "", *over_time_table(groups)]
