@@ -8,7 +8,8 @@ from fake_runs import fake_run
 from test_runs import TINY
 
 from torchrl_decimsap.analysis.export import export_runs, load_export
-from torchrl_decimsap.analysis.goal_sampling import goal_sampling_lines, individual_share_by_part, practice_over_time_lines
+from torchrl_decimsap.analysis.goal_sampling import (goal_sampling_lines, individual_share_by_part,
+                                                    practice_over_time_lines, sampled_alignment)
 from torchrl_decimsap.analysis.runs import load_run_dir
 from torchrl_decimsap.hydra_config import compose_config
 from torchrl_decimsap.samplers import LearningProgressSampler
@@ -29,7 +30,7 @@ def test_the_samplers_state_counts_every_training_episode_and_survives_the_expor
     back = load_export(export_runs([tmp_path / "sweep"], tmp_path / "out")[0][0]).sampler
     assert back["counts"] == s["counts"] and back["probs"][0][0] == pytest.approx(s["probs"][0][0], rel=1e-3)
     line = goal_sampling_lines([run])[-1]
-    assert line.startswith("| 0_lp | ") and line.count("|") == 8
+    assert line.startswith("| 0_lp | ") and line.count("|") == 9
     logged = [sum(r[f"train/goal/{g}/share"] * r["train/episodes"] * 2 for g in ("100", "010", "001"))
               for r in run.train_rows() if r["train/episodes"]]  # the logged shares, back to counts of individual goals held
     assert sum(logged) == pytest.approx(sum(sum(c[:3]) for c in s["counts"]))  # = the sampler's own counts
@@ -50,7 +51,11 @@ def test_the_table_by_hand():
                    "probs": sampler.probs().tolist(), "learning_progress": sampler.learning_progress().tolist()}
     assert goal_sampling_lines([run])[-1] == (
         "| r | independent | 0.0 M | 0.350 0.225 0.225 0.100 0.050 0.050 | 0.800 (0.500) | "
-        "0.417 0.117 0.117 0.117 0.117 0.117 | 0.500 0.000 0.000 0.000 0.000 0.000 |")
+        "0.417 0.117 0.117 0.117 0.117 0.117 | 0.500 0.000 0.000 0.000 0.000 0.000 | 0.056 / 0.500 |")
+    # from the end probabilities: agent 0 holds each cooperative goal with 0.4 / 6, agent 1 (uniform) with 1 / 6;
+    # both the same one 3 x 1/15 x 1/6 = 1/30, some cooperative goal 1 - (1 - 1/5)(1 - 1/2) = 0.6: 1/18 = 0.056;
+    # the measured alignment is the rows' 0.5
+    assert sampled_alignment([[1 / 6] * 6] * 2, [3, 4, 5]) == pytest.approx(1 / 9)  # uniform: 3/36 over 3/4
 
 
 def test_the_individual_goals_share_by_fifth_of_training():

@@ -58,6 +58,17 @@ def sampler_state(run_dir: str | Path, config: dict) -> dict | None:
     return out
 
 
+def sampled_alignment(probs: list[list[float]], cooperative: list[int]) -> float:
+    """The training alignment (SPEC 7: among episodes in which some agent holds a cooperative goal, the share in
+    which every agent holds the same goal) that independent draws from the agents' sampling distributions
+    ``probs`` ``[agents, goals]`` give by themselves: P(all hold c) summed over the cooperative goals c, over
+    P(some agent holds a cooperative goal). Uniform on 3 landmarks: 3 (1/6)^2 / (1 - (1/2)^2) = 0.111."""
+    p = torch.tensor(probs, dtype=torch.float64)
+    same = p[:, cooperative].prod(0).sum()
+    some = 1 - (1 - p[:, cooperative].sum(-1)).prod()
+    return float(same / some) if some > 0 else float("nan")
+
+
 def _mean_rows(table: list[list[float]]) -> list[float]:
     return torch.tensor(table, dtype=torch.float64).mean(0).tolist()
 
@@ -68,9 +79,10 @@ def _cell(values: list[float]) -> str:
 
 def goal_sampling_lines(runs: list) -> list[str]:
     """The report's table "Goal sampling": per run with a sampler state, each goal's share of the training
-    episodes over the run, the individual goals' share together (uniform: their number over the goals), and
-    at the end each goal's sampling probability and learning progress (means over the run's agents)."""
-    from .aggregates import _goal_names
+    episodes over the run, the individual goals' share together (uniform: their number over the goals), at
+    the end each goal's sampling probability and learning progress (means over the run's agents), and the
+    alignment those probabilities give by themselves (:func:`sampled_alignment`) beside the measured one."""
+    from .aggregates import _goal_names, _mean_last
 
     rows = [r for r in runs if getattr(r, "sampler", None)]
     if not rows:
@@ -80,9 +92,12 @@ def goal_sampling_lines(runs: list) -> list[str]:
              "checkpoint, each goal's share of the agents' training episodes over the whole run (the goal each "
              "agent held), the individual goals' share together, and at the end each goal's sampling probability "
              "and learning progress (the sampler's own estimates; |LP| sets the probability); means over the "
-             "run's agents. Goals in the order " + ", ".join(f"`{n}`" for n in names) + ".", "",
+             "run's agents. Last, the training alignment that the agents' end probabilities give by themselves "
+             "(independent draws; uniform: 0.111 on 3 landmarks) beside the measured one over the last 20 "
+             "iterations. Goals in the order " + ", ".join(f"`{n}`" for n in names) + ".", "",
              "| run | method | env steps | share of episodes per goal | individual goals' share (uniform) | "
-             "sampling probability at the end | learning progress at the end |", "|---|---|---|---|---|---|---|"]
+             "sampling probability at the end | learning progress at the end | alignment from the end "
+             "probabilities / measured |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         goal_names = _goal_names(r)
         individual = [i for i, n in enumerate(goal_names) if n.count("1") == 1]
@@ -90,8 +105,11 @@ def goal_sampling_lines(runs: list) -> list[str]:
         share = _mean_rows(s["share"]) if "share" in s else None
         ind = f"{sum(share[i] for i in individual):.3f} ({len(individual) / len(goal_names):.3f})" if share else "n/a"
         lp = _cell(_mean_rows(s["learning_progress"])) if "learning_progress" in s else "n/a"
+        cooperative = [i for i, n in enumerate(goal_names) if n.count("1") > 1]
+        implied = sampled_alignment(s["probs"], cooperative) if cooperative else float("nan")
         lines.append(f"| {r.name} | {r.method} | {(s.get('frames') or 0) / 1e6:.1f} M | "
-                     f"{_cell(share) if share else 'n/a'} | {ind} | {_cell(_mean_rows(s['probs']))} | {lp} |")
+                     f"{_cell(share) if share else 'n/a'} | {ind} | {_cell(_mean_rows(s['probs']))} | {lp} | "
+                     f"{implied:.3f} / {_mean_last(r, 'train/alignment'):.3f} |")
     return lines
 
 
