@@ -32,7 +32,7 @@ def test_the_samplers_state_counts_every_training_episode_and_survives_the_expor
     line = goal_sampling_lines([run])[-1]
     assert line.startswith("| 0_lp | ") and line.count("|") == 9
     logged = [sum(r[f"train/goal/{g}/share"] * r["train/episodes"] * 2 for g in ("100", "010", "001"))
-              for r in run.train_rows() if r["train/episodes"]]  # the logged shares, back to counts of individual goals held
+              for r in run.train_rows() if r["train/episodes"]]  # the logged shares as counts of individual goals
     assert sum(logged) == pytest.approx(sum(sum(c[:3]) for c in s["counts"]))  # = the sampler's own counts
     uniform = tmp_path / "uniform"
     train(compose_config(TINY + [f"run_dir={uniform}"]))
@@ -68,7 +68,8 @@ def test_the_individual_goals_share_by_fifth_of_training():
                  **{f"train/goal/{g}/share": (1 - s) / 3 for g in ("110", "101", "011")}}
                 for i, s in enumerate(shares)]
     assert individual_share_by_part(run) == pytest.approx([0.8, 0.2, 0.2, 0.2, 0.2])
-    assert practice_over_time_lines([run])[-1] == "| r | independent | 0.0 M | 0.800 | 0.200 | 0.200 | 0.200 | 0.200 | 0.500 |"
+    assert practice_over_time_lines([run])[-1] == (
+        "| r | independent | 0.0 M | 0.800 | 0.200 | 0.200 | 0.200 | 0.200 | 0.500 |")
     for r in run.rows:
         del r["train/goal/100/share"]
     assert individual_share_by_part(run) is None and practice_over_time_lines([run]) == []

@@ -149,8 +149,8 @@ def authors_normalized_reward(group_reward: torch.Tensor, episodes: torch.Tensor
 def training_measures(batch: TensorDictBase, goal_space: GoalSpace, prefix: str = "train/",
                       n_members: int | None = None) -> dict[str, float]:
     """All SPEC 7 measures of a batch, named as in ``metrics.jsonl`` (``train/alignment``,
-    ``train/goal/<bits>/alignment``, ``train/goal/<bits>/reward``, ``train/goal/<bits>/share``, ...); ``n_members``: with a population, its
-    size (adds ``train/pair/<a>-<b>/alignment``)."""
+    ``train/goal/<bits>/alignment``, ``train/goal/<bits>/reward``, ``train/goal/<bits>/share``, ...);
+    ``n_members``: with a population, its size (adds ``train/pair/<a>-<b>/alignment``)."""
     eps = finished_episodes(batch)
     out: dict[str, float] = {f"{prefix}episodes": float(eps.batch_size[0])}
     nan = math.nan
