@@ -56,6 +56,8 @@ def test_the_table_by_hand():
     # both the same one 3 x 1/15 x 1/6 = 1/30, some cooperative goal 1 - (1 - 1/5)(1 - 1/2) = 0.6: 1/18 = 0.056;
     # the measured alignment is the rows' 0.5
     assert sampled_alignment([[1 / 6] * 6] * 2, [3, 4, 5]) == pytest.approx(1 / 9)  # uniform: 3/36 over 3/4
+    run.config["coordinator"]["strategy"] = "centralized"  # hands one goal to both: the probabilities do not say
+    assert goal_sampling_lines([run])[-1].endswith("| n/a / 0.500 |")
 
 
 def test_the_individual_goals_share_by_fifth_of_training():

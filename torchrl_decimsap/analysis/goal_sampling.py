@@ -69,6 +69,11 @@ def sampled_alignment(probs: list[list[float]], cooperative: list[int]) -> float
     return float(same / some) if some > 0 else float("nan")
 
 
+INDEPENDENT_DRAWS = ("independent", "both_goals")
+"""The strategies whose every agent draws its own goal from its own sampler (:mod:`..coordination.strategies`):
+only for them do the sampling probabilities alone set the alignment (:func:`sampled_alignment`)."""
+
+
 def _mean_rows(table: list[list[float]]) -> list[float]:
     return torch.tensor(table, dtype=torch.float64).mean(0).tolist()
 
@@ -93,8 +98,9 @@ def goal_sampling_lines(runs: list) -> list[str]:
              "agent held), the individual goals' share together, and at the end each goal's sampling probability "
              "and learning progress (the sampler's own estimates; |LP| sets the probability); means over the "
              "run's agents. Last, the training alignment that the agents' end probabilities give by themselves "
-             "(independent draws; uniform: 0.111 on 3 landmarks) beside the measured one over the last 20 "
-             "iterations. Goals in the order " + ", ".join(f"`{n}`" for n in names) + ".", "",
+             "where every agent draws its own goal (independent, both-goals; uniform: 0.111 on 3 landmarks; n/a "
+             "for strategies that set the goals otherwise) beside the measured one over the last 20 iterations. "
+             "Goals in the order " + ", ".join(f"`{n}`" for n in names) + ".", "",
              "| run | method | env steps | share of episodes per goal | individual goals' share (uniform) | "
              "sampling probability at the end | learning progress at the end | alignment from the end "
              "probabilities / measured |", "|---|---|---|---|---|---|---|---|"]
@@ -106,10 +112,12 @@ def goal_sampling_lines(runs: list) -> list[str]:
         ind = f"{sum(share[i] for i in individual):.3f} ({len(individual) / len(goal_names):.3f})" if share else "n/a"
         lp = _cell(_mean_rows(s["learning_progress"])) if "learning_progress" in s else "n/a"
         cooperative = [i for i, n in enumerate(goal_names) if n.count("1") > 1]
-        implied = sampled_alignment(s["probs"], cooperative) if cooperative else float("nan")
+        strategy = (r.config.get("coordinator") or {}).get("strategy")
+        implied = (f"{sampled_alignment(s['probs'], cooperative):.3f}"
+                   if cooperative and strategy in INDEPENDENT_DRAWS else "n/a")
         lines.append(f"| {r.name} | {r.method} | {(s.get('frames') or 0) / 1e6:.1f} M | "
                      f"{_cell(share) if share else 'n/a'} | {ind} | {_cell(_mean_rows(s['probs']))} | {lp} | "
-                     f"{implied:.3f} / {_mean_last(r, 'train/alignment'):.3f} |")
+                     f"{implied} / {_mean_last(r, 'train/alignment'):.3f} |")
     return lines
 
 
