@@ -31,6 +31,11 @@ done
 if compgen -G "docs/results/recurrent/*.run.json.gz" > /dev/null; then  # GRU beside the feedforward runs of 15 M
   report recurrent_vs_feedforward docs/results/recurrent/ docs/results/both_goals_ctde/ --where algorithm=ippo
 fi
+if compgen -G "docs/results/learning_progress/*.run.json.gz" > /dev/null; then  # LP beside uniform, 15 M, IPPO
+  report learning_progress_vs_uniform docs/results/learning_progress/ docs/results/both_goals_ctde/ \
+    --where algorithm=ippo coordinator=independent
+fi
+report learning_progress_share docs/results/learning_progress_share/   # the probe that logs the goals' shares
 report population docs/results/population/ --where total_frames=30000000
 nice "$py" -m torchrl_decimsap.analysis.compare_studies docs/results/main_6landmarks/ docs/results/main_3landmarks/ \
   --also-second docs/results/beta/ --where beta=2 --out docs/results/main_6_vs_3_landmarks.md
