@@ -22,8 +22,14 @@ TINY = ["env.num_envs=4", "env.max_steps=10", "algorithm.frames_per_batch=32", "
         "checkpoint_every=1", "model.hidden=8", "logger=none", "progress=false", "collector.workers=0"]
 
 
+LOGGED_SINCE = ("/share",)
+"""Endings of the keys that training logs since the golden rows were written (``train/goal/<bits>/share``,
+2026-12-24), measures only: they change no training value, and every other key must still match."""
+
+
 def rows(path):
-    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in read_metrics(path)]
+    return [{k: v for k, v in r.items() if k != "wall_time_s" and not k.endswith(LOGGED_SINCE)}
+            for r in read_metrics(path)]
 
 
 def same_up_to_the_cpu(got: list[dict], want: list[dict]) -> list[str]:
