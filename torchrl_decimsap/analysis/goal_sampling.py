@@ -74,6 +74,12 @@ INDEPENDENT_DRAWS = ("independent", "both_goals")
 only for them do the sampling probabilities alone set the alignment (:func:`sampled_alignment`)."""
 
 
+def _kinds(names: list[str]) -> tuple[list[int], list[int]]:
+    """The indices of the individual goals (one landmark) and of the cooperative ones among goal ``names``."""
+    individual = [i for i, n in enumerate(names) if n.count("1") == 1]
+    return individual, [i for i in range(len(names)) if i not in individual]
+
+
 def _mean_rows(table: list[list[float]]) -> list[float]:
     return torch.tensor(table, dtype=torch.float64).mean(0).tolist()
 
@@ -106,12 +112,11 @@ def goal_sampling_lines(runs: list) -> list[str]:
              "probabilities / measured |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         goal_names = _goal_names(r)
-        individual = [i for i, n in enumerate(goal_names) if n.count("1") == 1]
+        individual, cooperative = _kinds(goal_names)
         s = r.sampler
         share = _mean_rows(s["share"]) if "share" in s else None
         ind = f"{sum(share[i] for i in individual):.3f} ({len(individual) / len(goal_names):.3f})" if share else "n/a"
         lp = _cell(_mean_rows(s["learning_progress"])) if "learning_progress" in s else "n/a"
-        cooperative = [i for i, n in enumerate(goal_names) if n.count("1") > 1]
         strategy = (r.config.get("coordinator") or {}).get("strategy")
         implied = (f"{sampled_alignment(s['probs'], cooperative):.3f}"
                    if cooperative and strategy in INDEPENDENT_DRAWS else "n/a")
@@ -131,7 +136,8 @@ def individual_share_by_part(run, parts: int = FIFTHS) -> list[float] | None:
     an episode left out); None for a run that does not log the share or has no individual goal."""
     from .aggregates import _goal_names
 
-    individual = [n for n in _goal_names(run) if n.count("1") == 1]
+    names = _goal_names(run)
+    individual = [names[i] for i in _kinds(names)[0]]
     keys = [f"train/goal/{n}/share" for n in individual]
     rows = [r for r in run.train_rows() if all(r.get(k) is not None for k in keys)]
     if not individual or len(rows) < parts:
@@ -159,7 +165,7 @@ def practice_over_time_lines(runs: list) -> list[str]:
              " | individual goals / goals |", "|---|---|---|" + "---|" * FIFTHS + "---|"]
     for r, parts in rows:
         names = _goal_names(r)
-        n_ind = sum(n.count("1") == 1 for n in names)
+        n_ind = len(_kinds(names)[0])
         lines.append(f"| {r.name} | {r.method} | {r.frames / 1e6:.1f} M | " + " | ".join(f"{x:.3f}" for x in parts)
                      + f" | {n_ind / len(names):.3f} |")
     return lines
