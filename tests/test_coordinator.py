@@ -114,7 +114,7 @@ def test_the_games_schedule_runs_from_the_coordinator_alone():
 
 def test_coordinator_shape_mismatch():
     coord = GoalCoordinator.make("independent", GoalSpace(3), n_agents=2, num_envs=4)
-    with pytest.raises(ValueError, match="coordinator built for 4 worlds of 2 agents, env has 8 of 2"):
+    with pytest.raises(ValueError, match=r"coordinator built for 4 worlds of 2 agents, the env.s group .agents. has shape \[8, 2\] \(8 worlds of 2 agents\)"):
         goal_env(LandmarksEnv("landmarks3", num_envs=8), coord).reset()
 
 

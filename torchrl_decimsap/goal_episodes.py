@@ -1,11 +1,11 @@
 """Each agent's own episode under its goal (SPEC.md section 2 "Episodes", section 3 rewards).
 
 Shared by the TorchRL :class:`~torchrl_decimsap.transforms.GoalConditioning` transform and the PettingZoo
-env, so both follow the same rules:
+env, so both follow the same rules (the worlds are flat here, ``[B, N]``: the transform flattens any batch shape):
 
 - an agent's own episode ends on the step its goal is achieved, and it receives its one reward then
   (1 for a cooperative goal, 1/beta for an individual one);
-- afterwards its actions are replaced by the null action, its body stays in the arena as an obstacle and its
+- afterwards its actions are replaced by the null action (when the env has one), its body stays in the arena as an obstacle and its
   touches still count towards the other agents' goals;
 - the world's episode ends when every agent's own episode has ended.
 """
@@ -14,15 +14,15 @@ from __future__ import annotations
 
 import torch
 
-from .envs.geometry import other_agents_index
-from .envs.world import NULL_ACTION
+from .agent_index import other_agents_index
 from .goals import GoalSpace
 
 
 class GoalEpisodes:
     """Goals, own-episode ends and rewards of ``n_agents`` agents in each of ``num_envs`` worlds."""
 
-    def __init__(self, goal_space: GoalSpace, num_envs: int, n_agents: int, observe_other_goals: bool = False):
+    def __init__(self, goal_space: GoalSpace, num_envs: int, n_agents: int, observe_other_goals: bool = False,
+                 device=None):
         if goal_space.max_goal_size > n_agents:
             raise ValueError(
                 f"goals of up to {goal_space.max_goal_size} landmarks need at least that many agents; "
@@ -30,10 +30,10 @@ class GoalEpisodes:
             )
         self.goal_space, self.num_envs, self.n_agents = goal_space, num_envs, n_agents
         self.observe_other_goals = observe_other_goals
-        self.goal_index = torch.zeros(num_envs, n_agents, dtype=torch.long)
-        self.done = torch.zeros(num_envs, n_agents, dtype=torch.bool)
-        self.episode_reward = torch.zeros(num_envs, n_agents)
-        self._others = other_agents_index(n_agents)
+        self.goal_index = torch.zeros(num_envs, n_agents, dtype=torch.long, device=device)
+        self.done = torch.zeros(num_envs, n_agents, dtype=torch.bool, device=device)
+        self.episode_reward = torch.zeros(num_envs, n_agents, device=device)
+        self._others = other_agents_index(n_agents, device)
 
     @property
     def goal_size(self) -> int:
@@ -67,6 +67,6 @@ class GoalEpisodes:
             return goals
         return torch.cat([goals, goals[:, self._others].flatten(-2)], dim=-1)
 
-    def null_finished(self, actions: torch.Tensor) -> torch.Tensor:
-        """``actions [B, N]`` with the null action for agents whose own episode has ended."""
-        return torch.where(self.done, torch.full_like(actions, NULL_ACTION), actions)
+    def null_finished(self, actions: torch.Tensor, null_action: int) -> torch.Tensor:
+        """``actions [B, N]`` (indices) with ``null_action`` for agents whose own episode has ended."""
+        return torch.where(self.done, torch.full_like(actions, null_action), actions)

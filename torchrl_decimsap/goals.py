@@ -10,12 +10,20 @@ Achievement: every landmark of the goal is touched on the same step, each by a d
 this is "all its landmarks touched"). An individual goal is achieved when any agent touches its landmark.
 Reward: 1 for a cooperative goal, ``1 / beta`` for an individual one.
 
+**Achievement rules** (a seam): ``rule`` replaces "k distinct agents on the goal's k targets" by any
+predicate of the goals on the achievement signal (``touches``, or any boolean ``[..., N, L]`` an env reports:
+:mod:`torchrl_decimsap.transforms.achievement`). A rule is a function ``rule(signal [..., N, L], space) ->
+[..., G]`` bool, one column per goal of ``space.goals`` (use ``space.goals`` ``[G, L]`` and the signal's device),
+defined at module level so that it pickles to collection workers; :mod:`torchrl_decimsap.achievement_rules` has
+the default and an example (``every_agent_on_goal``: a goal is achieved when the whole group is on it).
+
 Indices (``goal_index``) always refer to the goals of the chosen *goal set* (all, cooperative, individual), in
 goal order: with ``goal_set="cooperative"`` index 0 is the pair (0, 1).
 """
 
 from __future__ import annotations
 
+import copy
 from itertools import combinations
 
 import torch
@@ -31,9 +39,12 @@ class GoalSpace:
         beta: an individual goal pays ``1 / beta``; must be > 0. Defaults to 2 (the paper's main figures).
         goal_set: ``"all"`` (default), ``"cooperative"`` or ``"individual"``.
         max_goal_size: the largest cooperative goal (default 2, the paper's); at most the number of agents.
+        rule: the achievement rule (module docstring), ``None``: a goal of ``s`` targets needs ``s`` distinct
+            agents on them at the same step (the paper's).
     """
 
-    def __init__(self, n_landmarks: int, beta: float = 2.0, goal_set: str = "all", max_goal_size: int = 2):
+    def __init__(self, n_landmarks: int, beta: float = 2.0, goal_set: str = "all", max_goal_size: int = 2,
+                 rule=None):
         if n_landmarks < 1:
             raise ValueError(f"n_landmarks must be >= 1, got {n_landmarks}")
         if not beta > 0:
@@ -44,7 +55,10 @@ class GoalSpace:
             raise ValueError(f"max_goal_size must be in [1, n_landmarks={n_landmarks}], got {max_goal_size}")
         if goal_set == "cooperative" and max_goal_size < 2:
             raise ValueError("goal_set='cooperative' needs max_goal_size >= 2 (and at least 2 landmarks)")
+        if rule is not None and not callable(rule):
+            raise ValueError(f"rule must be a function rule(signal [..., N, L], space) -> [..., G] bool, got {rule!r}")
         self.n_landmarks, self.beta, self.goal_set, self.max_goal_size = n_landmarks, float(beta), goal_set, max_goal_size
+        self.rule = rule
         sizes = {"all": range(1, max_goal_size + 1), "cooperative": range(2, max_goal_size + 1), "individual": (1,)}
         combos = [c for s in sizes[goal_set] for c in combinations(range(n_landmarks), s)]
         self.goals = torch.zeros(len(combos), n_landmarks)
@@ -75,6 +89,32 @@ class GoalSpace:
     def n_goals(self) -> int:
         return self.goals.shape[0]
 
+    @property
+    def n_targets(self) -> int:
+        """L, the width of the achievement signal: the landmarks of Cooperative Landmarks, any env's targets."""
+        return self.n_landmarks
+
+    @property
+    def device(self) -> torch.device:
+        return self.goals.device
+
+    def to(self, device) -> "GoalSpace":
+        """This goal space with its tables on ``device`` (itself when they are there already; copies are cached, so
+        a transform's per-step calls allocate nothing)."""
+        device = torch.device(device)
+        if device == self.device or (device.type == self.device.type and device.index is None):
+            return self
+        cache = self.__dict__.setdefault("_on_device", {})
+        if device not in cache:
+            moved = copy.copy(self)
+            moved.__dict__ = {k: v.to(device) if isinstance(v, torch.Tensor) else v
+                              for k, v in self.__dict__.items() if k != "_on_device"}
+            cache[device] = moved
+        return cache[device]
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "_on_device"}
+
     def __len__(self) -> int:
         return self.n_goals
 
@@ -94,11 +134,12 @@ class GoalSpace:
 
     def multi_hot(self, goal_index: torch.Tensor) -> torch.Tensor:
         """``[..., L]`` multi-hot goals for indices ``[...]``."""
-        return self.goals[goal_index]
+        return self.to(goal_index.device).goals[goal_index]
 
     def sample(self, shape, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Uniform goal indices of ``shape``."""
-        return torch.randint(self.n_goals, tuple(shape), generator=generator)
+        """Uniform goal indices of ``shape``, on the generator's device."""
+        device = generator.device if generator is not None else self.device
+        return torch.randint(self.n_goals, tuple(shape), generator=generator, device=device)
 
     # -------------------------------------------------------------------------------- input checking
     def as_index(self, goals) -> torch.Tensor:
@@ -139,7 +180,14 @@ class GoalSpace:
 
     # --------------------------------------------------------------------------- achievement, reward
     def achieved(self, touches: torch.Tensor) -> torch.Tensor:
-        """Which goals the touches achieve: ``[..., G]`` bool from touches ``[..., N, L]``."""
+        """Which goals the touches achieve: ``[..., G]`` bool from touches ``[..., N, L]`` (by :attr:`rule`)."""
+        space = self.to(touches.device)
+        if self.rule is not None:
+            return self.rule(touches, space)
+        return space._distinct_agents(touches)
+
+    def _distinct_agents(self, touches: torch.Tensor) -> torch.Tensor:
+        """The paper's rule: every landmark of the goal touched, each by a different agent (Hall's condition)."""
         hits = (touches.float() @ self._subsets.T) > 0  # [..., N, Q]: agent touches some landmark of subset q
         enough = hits.sum(-2) >= self._subset_sizes  # [..., Q]
         return ((~enough).float() @ self._goal_subsets.T) == 0
@@ -153,7 +201,7 @@ class GoalSpace:
 
     def reward(self, goal_index: torch.Tensor) -> torch.Tensor:
         """The reward an agent gets for achieving its goal: 1 (cooperative) or 1/beta (individual)."""
-        return self.rewards[goal_index]
+        return self.to(goal_index.device).rewards[goal_index]
 
 
 def _all_str(x) -> bool:

@@ -35,9 +35,13 @@ SPAWN_POSITION = (AGENTS, "spawn_position")
 SPAWN_HEADING = (AGENTS, "spawn_heading")
 
 
-def reset_env_ids(tensordict, num_envs: int):
-    """Indices of the worlds a reset applies to: those marked in ``tensordict["_reset"]``, or all of them."""
+def reset_env_ids(tensordict, num_envs: int, device=None):
+    """Indices of the worlds a reset applies to (flattened over any batch shape): those marked in
+    ``tensordict["_reset"]``, or all of them; on ``device`` (default: the mask's, or the CPU). A reset
+    synchronises here once (``nonzero``)."""
     import torch
 
     mask = None if tensordict is None else tensordict.get(RESET, None)
-    return torch.arange(num_envs) if mask is None else mask.reshape(-1).cpu().nonzero().squeeze(-1)
+    if mask is None:
+        return torch.arange(num_envs, device=device)
+    return mask.reshape(-1).to(device).nonzero().squeeze(-1)

@@ -38,11 +38,11 @@ from .goals import GoalSpace
 EPISODE_KEYS = ("goal_index", "message", "is_leader", "episode_reward", "member")
 
 
-def finished_episodes(batch: TensorDictBase) -> TensorDict:
+def finished_episodes(batch: TensorDictBase, group: str = keys.AGENTS) -> TensorDict:
     """``[E, N]``: goal_index, message, is_leader, episode_reward (and, with a population, member) of the episodes
-    that finished in ``batch``."""
+    that finished in ``batch`` (any leading shape; ``group``: the env's agent group), on the batch's device."""
     done = batch.get(("next", keys.DONE)).reshape(-1)
-    agents = batch.get(("next", keys.AGENTS))
+    agents = batch.get(("next", group))
     n_agents = agents.batch_size[-1]
     flat = agents.reshape(-1, n_agents)
     present = [k for k in EPISODE_KEYS if k in flat.keys()]
@@ -57,7 +57,7 @@ def finished_episodes(batch: TensorDictBase) -> TensorDict:
 
 def alignment(goal_index: torch.Tensor, goal_space: GoalSpace) -> float:
     """Share of episodes ``[E, N]`` with all agents on the same goal, among those with a cooperative goal."""
-    coop = goal_space.is_cooperative[goal_index].any(-1)
+    coop = goal_space.to(goal_index.device).is_cooperative[goal_index].any(-1)
     if not coop.any():
         return math.nan
     same = (goal_index == goal_index[:, :1]).all(-1)
@@ -68,8 +68,8 @@ def pair_alignment(goal_index: torch.Tensor, members: torch.Tensor, goal_space: 
                    n_members: int) -> dict[str, float]:
     """Per unordered pair of members ``"a-b"`` (a < b; every pair, NaN when it has no such episode): among the
     episodes ``[E, N]`` in which both played and one held a cooperative goal, the share with the same goal."""
-    goal_index, members = goal_index.cpu(), members.cpu()
-    coop = goal_space.is_cooperative[goal_index]
+    goal_index, members = goal_index.cpu(), members.cpu()  # a handful of floats: computed on the host
+    coop = goal_space.to('cpu').is_cooperative[goal_index]
     hits, counts = torch.zeros(n_members * n_members), torch.zeros(n_members * n_members)
     n = goal_index.shape[-1]
     for i in range(n):  # slot pairs (a handful), vectorised over the episodes
@@ -147,11 +147,11 @@ def authors_normalized_reward(group_reward: torch.Tensor, episodes: torch.Tensor
 
 
 def training_measures(batch: TensorDictBase, goal_space: GoalSpace, prefix: str = "train/",
-                      n_members: int | None = None) -> dict[str, float]:
+                      n_members: int | None = None, group: str = keys.AGENTS) -> dict[str, float]:
     """All SPEC 7 measures of a batch, named as in ``metrics.jsonl`` (``train/alignment``,
     ``train/goal/<bits>/alignment``, ``train/goal/<bits>/reward``, ``train/goal/<bits>/share``, ...);
     ``n_members``: with a population, its size (adds ``train/pair/<a>-<b>/alignment``)."""
-    eps = finished_episodes(batch)
+    eps = finished_episodes(batch, group)
     out: dict[str, float] = {f"{prefix}episodes": float(eps.batch_size[0])}
     nan = math.nan
     goal, reward, some = eps.get("goal_index"), eps.get("episode_reward"), eps.batch_size[0] > 0

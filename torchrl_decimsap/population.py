@@ -36,9 +36,11 @@ class MemberDraw:
     def __call__(self, count: int, generator: torch.Generator | None = None) -> torch.Tensor:
         """``[count, n_slots]`` long: the members playing each slot of ``count`` new episodes."""
         if not self.uniform:
-            return torch.arange(self.n_slots).expand(count, self.n_slots).clone()
+            device = None if generator is None else generator.device
+            return torch.arange(self.n_slots, device=device).expand(count, self.n_slots).clone()
         # a uniform random permutation per episode (argsort of iid uniforms), its first n_slots entries
-        keys = torch.rand(count, self.n_members, generator=generator)
+        keys = torch.rand(count, self.n_members, generator=generator,
+                          device=None if generator is None else generator.device)
         return keys.argsort(-1)[:, : self.n_slots].contiguous()
 
 
@@ -54,7 +56,8 @@ class FixedGroup(MemberDraw):
         self.members = torch.tensor(members)
 
     def __call__(self, count: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        return self.members.expand(count, self.n_slots).clone()
+        device = None if generator is None else generator.device
+        return self.members.to(device).expand(count, self.n_slots).clone()
 
 
 def ordered_groups(n_members: int, n_slots: int, cap: int, generator: torch.Generator | None = None) -> torch.Tensor:

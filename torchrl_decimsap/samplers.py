@@ -28,6 +28,12 @@ class GoalSampler(nn.Module, ABC):
         if n_agents < 1 or n_goals < 1:
             raise ValueError(f"a goal sampler needs n_agents >= 1 and n_goals >= 1, got {n_agents}, {n_goals}")
         self.n_agents, self.n_goals = n_agents, n_goals
+        self.register_buffer("_anchor", torch.zeros(0), persistent=False)  # follows .to(device); not saved
+
+    @property
+    def device(self) -> torch.device:
+        """Where the samplers' statistics and draws live (the coordinator moves them to the env's device)."""
+        return self._anchor.device
 
     @abstractmethod
     def probs(self) -> torch.Tensor:
@@ -42,7 +48,7 @@ class GoalSampler(nn.Module, ABC):
     def sample_for(self, agents: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
         """``[R]``: one draw from the sampler of each agent listed in ``agents [R]`` (leaders, centralized)."""
         if agents.numel() == 0:
-            return torch.zeros(0, dtype=torch.long)
+            return torch.zeros(0, dtype=torch.long, device=self.device)
         return torch.multinomial(self.probs()[agents], 1, generator=generator).squeeze(-1)
 
     def sample_members(self, members: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
@@ -58,7 +64,7 @@ class UniformSampler(GoalSampler):
     """Uniform over the goal set; learns nothing."""
 
     def probs(self) -> torch.Tensor:
-        return torch.full((self.n_agents, self.n_goals), 1.0 / self.n_goals)
+        return torch.full((self.n_agents, self.n_goals), 1.0 / self.n_goals, device=self.device)
 
 
 class LearningProgressSampler(GoalSampler):
@@ -86,7 +92,7 @@ class LearningProgressSampler(GoalSampler):
         w = self.window
         filled = self.counts.clamp(max=w).clamp(min=1)
         recent = self.history[..., w:]
-        mask = torch.arange(w) >= (w - self.counts.clamp(max=w)).unsqueeze(-1)
+        mask = torch.arange(w, device=self.device) >= (w - self.counts.clamp(max=w)).unsqueeze(-1)
         return (recent * mask).sum(-1) / filled
 
     def probs(self) -> torch.Tensor:

@@ -33,12 +33,14 @@ def stream_seed(seed: int, stream: str, worker: int | None = None) -> int:
     return int((int(state[0]) << 32 | int(state[1])) & (2**63 - 1))
 
 
-def make_generator(seed: int | None = None) -> torch.Generator:
-    """A CPU generator seeded with ``seed``, or, when ``None``, from torch's global generator.
+def make_generator(seed: int | None = None, device=None) -> torch.Generator:
+    """A generator on ``device`` (default the CPU) seeded with ``seed``, or, when ``None``, from torch's global
+    generator. The goal layer's generators live on the device of the data they draw for (DESIGN.md "Device
+    follows data"): a CUDA generator draws CUDA tensors without a host round trip.
 
     Drawing the default from the global generator (rather than calling ``torch.seed()``, which re-seeds it)
     keeps a program that calls ``torch.manual_seed`` reproducible end to end.
     """
-    gen = torch.Generator()
+    gen = torch.Generator() if device is None else torch.Generator(device=device)
     gen.manual_seed(int(torch.randint(0, 2**62, ())) if seed is None else int(seed))
     return gen

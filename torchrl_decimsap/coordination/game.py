@@ -112,7 +112,7 @@ class GoalCoordinationGame(CoordinationStrategy):
     def assign(self, count: int, sampler: GoalSampler, generator: torch.Generator,
                members: torch.Tensor | None = None) -> Assignment:
         N, G = self.n_agents, self.goal_space.n_goals
-        leader = torch.randint(N, (count,), generator=generator)  # the leader's slot
+        leader = torch.randint(N, (count,), generator=generator, device=generator.device)  # the leader's slot
         who = leader if members is None else members.gather(1, leader.unsqueeze(-1)).squeeze(-1)  # its learner
         leader_goal = sampler.sample_for(who, generator)
         rows = self.matrices[who, leader_goal]  # [R, M]
@@ -124,7 +124,7 @@ class GoalCoordinationGame(CoordinationStrategy):
         decoded = torch.multinomial(
             torch.softmax(cols / self.temperature, -1).reshape(-1, G), 1, generator=generator
         ).reshape(count, N)
-        is_leader = torch.arange(N) == leader.unsqueeze(-1)
+        is_leader = torch.arange(N, device=leader.device) == leader.unsqueeze(-1)
         goal = torch.where(is_leader, leader_goal.unsqueeze(-1), decoded)
         return Assignment(goal, message.unsqueeze(-1).expand(count, N).clone(), is_leader)
 
@@ -135,7 +135,7 @@ class GoalCoordinationGame(CoordinationStrategy):
             return
         E = episodes.batch_size[0]
         for _ in range(self.epochs):
-            order = torch.randperm(E, generator=generator)
+            order = torch.randperm(E, generator=generator, device=_device(generator, self.matrices))
             for group in torch.tensor_split(order, self.groups):
                 self.update_once(episodes[group])
 
@@ -153,10 +153,10 @@ class GoalCoordinationGame(CoordinationStrategy):
         message = message[played]
         reward = episodes.get("episode_reward")[played].reshape(goal.shape).to(self.matrices.dtype)
         N, G, M = self.matrices.shape  # N: the matrices' owners (agents, or a population's members)
-        owner = episodes.get("member")[played] if self.population else torch.arange(goal.shape[-1]).unsqueeze(0)
+        owner = episodes.get("member")[played] if self.population else torch.arange(goal.shape[-1], device=goal.device).unsqueeze(0)
         cell = owner * (G * M) + goal * M + message  # [E, slots] flat cells
-        sums = torch.zeros(N * G * M).index_add_(0, cell.reshape(-1), reward.reshape(-1)).view(N, G, M)
-        counts = torch.zeros(N * G * M).index_add_(0, cell.reshape(-1), torch.ones(cell.numel())).view(N, G, M)
+        sums = self.matrices.new_zeros(N * G * M).index_add_(0, cell.reshape(-1), reward.reshape(-1)).view(N, G, M)
+        counts = self.matrices.new_zeros(N * G * M).index_add_(0, cell.reshape(-1), self.matrices.new_ones(cell.numel())).view(N, G, M)
         mean = sums / counts.clamp(min=1)
         updated = (1 - self.alpha) * self.matrices + self.alpha * mean
         if self.keep_unvisited:
@@ -172,7 +172,7 @@ class GoalCoordinationGame(CoordinationStrategy):
         pair of matrix owners, the diagonal included)."""
         best_message = self.matrices.argmax(-1)  # [N, G]
         best_goal = self.matrices.argmax(-2)  # [N, M]
-        goals = torch.arange(self.goal_space.n_goals)
+        goals = torch.arange(self.goal_space.n_goals, device=self.matrices.device)
         return best_goal[:, best_message].permute(1, 0, 2) == goals  # [F, L, G] -> [L, F, G]
 
     def agreement(self) -> torch.Tensor:
@@ -180,7 +180,7 @@ class GoalCoordinationGame(CoordinationStrategy):
         or of a population's members) for which goal -> leader's best message -> follower's best goal returns the
         goal (two agents: 1, 0.5 or 0)."""
         n = self.n_members
-        off_diagonal = ~torch.eye(n, dtype=torch.bool)
+        off_diagonal = ~torch.eye(n, dtype=torch.bool, device=self.matrices.device)
         return self.decoded()[off_diagonal].float().mean(0)
 
     def lexicon(self) -> dict[str, float]:
@@ -192,7 +192,7 @@ class GoalCoordinationGame(CoordinationStrategy):
         same = (best_message == best_message[:1]).all(0)  # [G]
         understood = self.decoded().diagonal(dim1=0, dim2=1).all(-1)  # [G]: every member decodes its own message
         shared = same & understood
-        coop = self.goal_space.is_cooperative
+        coop = self.goal_space.to(shared.device).is_cooperative
         return {"shared_message": float(same.float().mean()), "shared_lexicon": float(shared.float().mean()),
                 "shared_lexicon_cooperative": float(shared[coop].float().mean()) if coop.any() else float("nan")}
 
@@ -244,3 +244,8 @@ class GcgConfig(StrategyConfig):
         return GoalCoordinationGame(goal_space, n_agents, self.messages, self.temperature, self.alpha,
                                     self.keep_unvisited, self.schedule, groups or 4, epochs or 4, n_members=n_members,
                                     initial_value=self.initial_value)
+
+
+def _device(generator: torch.Generator | None, like: torch.Tensor) -> torch.device:
+    """Where a draw happens: on the generator's device, else on the data's."""
+    return like.device if generator is None else generator.device

@@ -84,7 +84,7 @@ class CoordinationStrategy(nn.Module, ABC):
                     members: torch.Tensor | None = None) -> torch.Tensor:
         """``[count, N]``: one goal per episode from a uniformly chosen agent's sampler (with a population: the
         sampler of the member in a uniformly chosen slot), given to everyone."""
-        chooser = torch.randint(self.n_agents, (count,), generator=generator)
+        chooser = torch.randint(self.n_agents, (count,), generator=generator, device=generator.device)
         if members is not None:
             chooser = members.gather(1, chooser.unsqueeze(-1)).squeeze(-1)
         return sampler.sample_for(chooser, generator).unsqueeze(-1).expand(count, self.n_agents).clone()
@@ -143,7 +143,7 @@ class Aligned(CoordinationStrategy):
     def assign(self, count, sampler, generator, members=None):
         independent = self.independent(count, sampler, generator, members)
         central = self.centralized(count, sampler, generator, members)
-        together = torch.rand(count, generator=generator) < self.p
+        together = torch.rand(count, generator=generator, device=generator.device) < self.p
         return no_messages(torch.where(together.unsqueeze(-1), central, independent))
 
 

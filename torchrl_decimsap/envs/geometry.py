@@ -14,6 +14,7 @@ import math
 
 import torch
 
+from ..agent_index import other_agents_index  # noqa: F401  (re-exported: the world's observation uses it)
 from .layouts import AGENT_RADIUS, Layout
 
 
@@ -26,12 +27,6 @@ def entity_boxes(layout: Layout, dtype=torch.float32) -> torch.Tensor:
 def wrap_angle(angle: torch.Tensor) -> torch.Tensor:
     """Wrap to ``[-pi, pi)``."""
     return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
-
-
-def other_agents_index(n_agents: int) -> torch.Tensor:
-    """``[N, N-1]``: for agent n, the indices of the other agents in index order."""
-    idx = torch.arange(n_agents)
-    return torch.stack([torch.cat([idx[:n], idx[n + 1 :]]) for n in range(n_agents)]).reshape(n_agents, -1)
 
 
 def box_gaps(positions: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:

@@ -41,7 +41,7 @@ from torchrl.envs import EnvBase
 from .. import keys
 from .geometry import observation_size, observe, other_agents_index, wrap_angle
 from .layouts import Layout, get_layout
-from .world import N_ACTIONS, LandmarksWorld
+from .world import N_ACTIONS, NULL_ACTION, LandmarksWorld
 from ..seeding import make_generator
 
 _INTEGER_DTYPES = frozenset(
@@ -64,6 +64,11 @@ class LandmarksEnv(EnvBase):
     """
 
     batch_locked = True
+
+    null_action = NULL_ACTION
+    """A finished agent's action (no force, no turn): what the goal layer's ``null_action="env"`` reads."""
+    zero_reward = True
+    """The env's own reward is always 0: the goal layer keeps no copy of it (``env_reward_key="env"``)."""
 
     def __init__(
         self,

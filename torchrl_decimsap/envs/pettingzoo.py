@@ -175,7 +175,7 @@ class LandmarksParallelEnv(ParallelEnv):
         if not self.agents:  # after the end: nothing moves, nobody is reported (as PettingZoo's own envs do)
             return {}, {}, {}, {}, {}
         live = list(self.agents)
-        self._touches = self.world.step(self.episodes.null_finished(act))
+        self._touches = self.world.step(self.episodes.null_finished(act, NULL_ACTION))
         reward, _ = self.episodes.step(self._touches)
         self._steps += 1
         truncated = self._steps >= self.max_steps

@@ -22,6 +22,8 @@ own env and never touches the coordinator (:class:`~torchrl_decimsap.training.Co
 
 from __future__ import annotations
 
+import math
+
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Binary, Categorical, Composite, Unbounded
@@ -34,8 +36,10 @@ from ..goals import GoalSpace
 from ..measures import finished_episodes
 from ..population import MemberDraw
 from ..samplers import GoalSampler, make_sampler
-from .goal_conditioning import GoalConditioning
 from ..seeding import make_generator, stream_seed
+from .contract import GoalContract
+from .goal_conditioning import GoalConditioning
+from .null_action import ENV
 
 
 class GoalCoordinator(Transform):
@@ -49,6 +53,11 @@ class GoalCoordinator(Transform):
             reseeds it with ``stream_seed(s, "coordinator")`` (:func:`.goal_conditioning.seed_stack`).
         draw: with a population, the :class:`~torchrl_decimsap.population.MemberDraw` of the members playing each
             world's slots (the sampler then has one row per member); ``None``: the slots are the members.
+        group: the env's agent group (default ``"agents"``; :mod:`.contract`).
+
+    ``num_envs`` counts the worlds flattened over the env's batch shape (1 for an unbatched env, ``W * B`` for
+    ``[W, B]``). The coordinator's buffers, generator, strategy and samplers move to the device of the env's
+    specs when it joins the env, so that every draw happens where the data lives.
 
     :meth:`make` builds one from names: ``GoalCoordinator.make("aligned", goal_space, n_agents=2,
     num_envs=64, target_alignment=0.5)``.
@@ -59,8 +68,9 @@ class GoalCoordinator(Transform):
     """Buffers of the worlds' current episodes (everything else in the state dict is learned, or the generator)."""
 
     def __init__(self, strategy: CoordinationStrategy, sampler: GoalSampler, num_envs: int, seed: int | None = None,
-                 draw: MemberDraw | None = None):
+                 draw: MemberDraw | None = None, group: str = keys.AGENTS):
         super().__init__(in_keys=[], out_keys=[])
+        self.contract = GoalContract(group, None, None)
         members = strategy.n_agents if draw is None else draw.n_members
         if getattr(strategy, "population", False) != (draw is not None):
             raise ValueError("a population needs both a member draw and a strategy built for it (n_members=P); got "
@@ -88,7 +98,7 @@ class GoalCoordinator(Transform):
     @classmethod
     def make(cls, strategy: str, goal_space: GoalSpace, n_agents: int, num_envs: int, sampler: str = "uniform",
              sampler_kwargs: dict | None = None, seed: int | None = None, population: int | None = None,
-             **strategy_kwargs) -> "GoalCoordinator":
+             group: str = keys.AGENTS, **strategy_kwargs) -> "GoalCoordinator":
         """A coordinator from registered names: strategy (``independent``, ``aligned``, ``centralized``,
         ``both_goals``, ``gcg``) with its keyword arguments, and sampler (``uniform``, ``learning_progress``);
         ``population``: that many members, a group drawn uniformly per episode (``None``: the agents)."""
@@ -98,7 +108,7 @@ class GoalCoordinator(Transform):
             strategy_kwargs["n_members"] = population
         draw = None if population is None else MemberDraw(population, n_agents)
         return cls(make_strategy(strategy, goal_space, n_agents, **strategy_kwargs), sampler_obj, num_envs, seed,
-                   draw)
+                   draw, group)
 
     def set_seed(self, seed: int) -> None:
         """Restart the coordinator's generator (leaders, messages, the samplers' draws) from ``seed``."""
@@ -110,29 +120,48 @@ class GoalCoordinator(Transform):
 
     # ------------------------------------------------------------------------------------------- specs
     def _check_shape(self, shape) -> None:
-        if tuple(shape) != (self.num_envs, self.n_agents):
-            B, N = shape
-            raise ValueError(
-                f"coordinator built for {self.num_envs} worlds of {self.n_agents} agents, env has {B} of {N}"
-            )
+        shape = tuple(shape)
+        worlds = math.prod(shape[:-1])
+        if worlds != self.num_envs or shape[-1:] != (self.n_agents,):
+            raise ValueError(f"coordinator built for {self.num_envs} worlds of {self.n_agents} agents, the env's "
+                             f"group {self.contract.group!r} has shape {list(shape)} ({worlds} worlds of "
+                             f"{shape[-1] if shape else 0} agents)")
+
+    def _group_spec(self, observation_spec: Composite) -> Composite:
+        group = self.contract.group
+        if group not in observation_spec.keys():
+            groups = [k for k, v in observation_spec.items() if isinstance(v, Composite)]
+            raise ValueError(f"the env has no agent group {group!r} in its observation spec (its groups: {groups}); "
+                             f"pass group=<name>, or rename the env's group with TorchRL's RenameTransform")
+        return observation_spec[group]
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        agents = observation_spec[keys.AGENTS]
+        agents = self._group_spec(observation_spec)
         self._check_shape(agents.shape)
-        B, N = agents.shape
-        device = agents.device
-        agents["goal"] = Unbounded((B, N, self.goal_space.n_landmarks), device=device)
-        agents["goal_index"] = Categorical(self.goal_space.n_goals, shape=(B, N), device=device)
-        agents["message"] = Unbounded((B, N), dtype=torch.long, device=device)
-        agents["is_leader"] = Binary(n=N, shape=(B, N), dtype=torch.bool, device=device)
+        shape, N = agents.shape, agents.shape[-1]
+        device = agents.device or observation_spec.device or torch.device("cpu")
+        self._follow(torch.device(device))
+        self._group_shape = shape
+        agents["goal"] = Unbounded((*shape, self.goal_space.n_landmarks), device=device)
+        agents["goal_index"] = Categorical(self.goal_space.n_goals, shape=shape, device=device)
+        agents["message"] = Unbounded(shape, dtype=torch.long, device=device)
+        agents["is_leader"] = Binary(n=N, shape=shape, dtype=torch.bool, device=device)
         if self.draw is not None:
-            agents["member"] = Categorical(self.draw.n_members, shape=(B, N), device=device)
+            agents["member"] = Categorical(self.draw.n_members, shape=shape, device=device)
         return observation_spec
+
+    def _follow(self, device: torch.device) -> None:
+        """Move the buffers, the strategy, the samplers and the generator to ``device`` (the env's data)."""
+        if self.goal_index.device == device:
+            return
+        self.to(device)
+        if self._rng.device != device:  # a generator on the data's device, seeded from the current one
+            self._rng = make_generator(int(torch.randint(0, 2**62, (), generator=self._rng)), device)
 
     # ----------------------------------------------------------------------------------- reset, step
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        self._check_shape(tensordict_reset.get(keys.AGENTS).batch_size)
-        env_ids = keys.reset_env_ids(tensordict, self.num_envs)
+        self._check_shape(tensordict_reset.get(self.contract.group).batch_size)
+        env_ids = keys.reset_env_ids(tensordict, self.num_envs, device=self.goal_index.device)
         if env_ids.numel():
             members = None
             if self.draw is not None:  # who plays the slots, before the goals (they come from the members)
@@ -145,13 +174,14 @@ class GoalCoordinator(Transform):
         return self._write(next_tensordict)
 
     def _write(self, td: TensorDictBase) -> TensorDictBase:
-        device = td.get(keys.OBSERVATION).device
-        td.set(keys.GOAL_INDEX, self.goal_index.clone().to(device))
-        td.set(keys.GOAL, self.goal_space.multi_hot(self.goal_index).to(device))
-        td.set(keys.MESSAGE, self.message.clone().to(device))
-        td.set(keys.IS_LEADER, self.is_leader.clone().to(device))
+        c = self.contract
+        shape = td.get(c.group).batch_size
+        td.set(c.goal_index, self.goal_index.reshape(shape).clone())
+        td.set(c.goal, self.goal_space.multi_hot(self.goal_index).reshape(*shape, -1))
+        td.set(c.message, self.message.reshape(shape).clone())
+        td.set(c.is_leader, self.is_leader.reshape(shape).clone())
         if self.draw is not None:
-            td.set(keys.MEMBER, self.member.clone().to(device))
+            td.set(c.member, self.member.reshape(shape).clone())
         return td
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -162,7 +192,7 @@ class GoalCoordinator(Transform):
         """Learn from the training episodes that finished in a collected ``batch``: every agent's sampler from
         its own outcomes (with a population: every member's from the episodes it played), then the strategy (with
         its own schedule). Returns the strategy's measures."""
-        episodes = finished_episodes(batch)
+        episodes = finished_episodes(batch, self.contract.group)
         if episodes.batch_size[0] and self.draw is None:
             self.sampler.update(episodes.get("goal_index"), episodes.get("episode_reward"))
         elif episodes.batch_size[0]:
@@ -194,28 +224,40 @@ def goal_env(
     *,
     beta: float = 2.0,
     goal_set: str = "all",
+    goal_space: GoalSpace | None = None,
     sampler: str = "uniform",
     sampler_kwargs: dict | None = None,
     seed: int | None = None,
     population: int | None = None,
+    group: str = keys.AGENTS,
+    achievement_key=None,
+    null_action=ENV,
+    env_reward_key=ENV,
     **strategy_kwargs,
 ) -> TransformedEnv:
-    """``env`` (a :class:`~torchrl_decimsap.envs.LandmarksEnv`) + a :class:`GoalCoordinator` + a
-    :class:`GoalConditioning` sharing one goal space; ``transform[0]`` is the coordinator. ``seed`` is the root
-    of the two transforms' separate random streams (:func:`~torchrl_decimsap.seeding.stream_seed`); the env's
-    spawns keep their own seed. ``population``: a population of that many members (:mod:`~torchrl_decimsap.population`).
-    ``env.set_seed(s)`` reseeds all three from ``s``
-    (:func:`~torchrl_decimsap.transforms.goal_conditioning.seed_stack`)."""
-    base = env.base_env if isinstance(env, TransformedEnv) else env
+    """``env`` (any TorchRL multi-agent env that meets the achievement contract, :mod:`.contract`; e.g. a
+    :class:`~torchrl_decimsap.envs.LandmarksEnv`) + a :class:`GoalCoordinator` + a :class:`GoalConditioning`
+    sharing one goal space; ``transform[0]`` is the coordinator. The number of agents, of targets and of worlds
+    come from the env's specs. ``seed`` is the root of the two transforms' separate random streams
+    (:func:`~torchrl_decimsap.seeding.stream_seed`); the env's spawns keep their own seed. ``goal_space``: the
+    goals (e.g. with an achievement rule of one's own), else built from the targets with ``beta`` and
+    ``goal_set``. ``population``: a population of that many members (:mod:`~torchrl_decimsap.population`).
+    ``group``, ``achievement_key``, ``null_action``, ``env_reward_key``: :class:`GoalConditioning`'s.
+    ``env.set_seed(s)`` reseeds the stack from ``s`` (:func:`~torchrl_decimsap.transforms.goal_conditioning.seed_stack`)."""
     if isinstance(strategy, GoalCoordinator):
         coordinator = strategy
     else:
-        goal_space = GoalSpace(base.n_landmarks, beta=beta, goal_set=goal_set)
-        coordinator = GoalCoordinator.make(strategy, goal_space, base.n_agents, base.num_envs, sampler=sampler,
+        contract = GoalContract(group, achievement_key, None)
+        layout = contract.read(env.observation_spec, env.full_action_spec, env.full_reward_spec, env.full_done_spec)
+        if goal_space is None:
+            goal_space = GoalSpace(layout.n_targets, beta=beta, goal_set=goal_set)
+        contract.check_goal_space(goal_space, layout)
+        coordinator = GoalCoordinator.make(strategy, goal_space, layout.n_agents, layout.num_worlds, sampler=sampler,
                                            sampler_kwargs=sampler_kwargs, seed=stream(seed, "coordinator"),
-                                           population=population, **strategy_kwargs)
+                                           population=population, group=group, **strategy_kwargs)
     conditioning = GoalConditioning(coordinator.goal_space, observe_other_goals=coordinator.observe_other_goals,
-                                    seed=stream(seed, "goals"))
+                                    seed=stream(seed, "goals"), group=group, achievement_key=achievement_key,
+                                    null_action=null_action, env_reward_key=env_reward_key)
     return TransformedEnv(env, Compose(coordinator, conditioning))
 
 

@@ -5,6 +5,15 @@ SPEC.md sections 2 ("Episodes") and 3; DESIGN.md "Goals live in transforms". Put
 
     env = TransformedEnv(LandmarksEnv("landmarks3", num_envs=64), GoalConditioning(beta=2))
 
+**The achievement contract** (docs/YOUR_ENV.md): the transform sits on any TorchRL multi-agent env whose group
+``group`` (default ``"agents"``) carries ``observation``, ``action``, ``reward`` and one boolean
+``achievement_key`` ``[*batch, N, L]`` (default ``(group, "touches")``): which agent is on which of L targets at
+this step. N comes from the group's spec, L from that key's; any batch shape works (unbatched ``[]``, ``[B]``,
+``[W, B]`` under ``SerialEnv``/``ParallelEnv``); the worlds are flattened inside. The root ``truncated`` is
+optional. The env's own reward is kept as ``(group, env_reward_key)`` (``None``: dropped), the env's own
+per-agent ends and mask (a ``PettingZooWrapper(use_mask=True)``'s) are kept and the goal ends OR-ed into them,
+and what a finished agent's action becomes is ``null_action`` (:mod:`.null_action`).
+
 One owner per piece of goal state: when an earlier transform (a goal coordinator) declares
 ``("agents", "goal_index")``, that transform owns the goals and writes them; this one only reads them at every
 (partial) reset. Standing alone, this transform owns them: each resetting world gets its agents' goals from the
@@ -51,6 +60,8 @@ from .. import keys
 from ..goal_episodes import GoalEpisodes
 from ..goals import GoalSpace
 from ..seeding import make_generator, stream_seed
+from .contract import GoalContract
+from .null_action import ENV, NullAction, env_null_action
 
 
 def seed_stack(env: TransformedEnv, seed: int | None = None, static_seed: bool = False) -> int | None:
@@ -85,17 +96,24 @@ class _StackSeed:
 
 
 class GoalConditioning(Transform):
-    """Goal-conditioned rewards and own episode ends for every agent of a batched Landmarks env.
+    """Goal-conditioned rewards and own episode ends for every agent of a multi-agent env (module docstring).
 
     Args:
-        goal_space: the goals; by default built from the env's number of landmarks with ``beta`` and
-            ``goal_set``.
+        goal_space: the goals; by default built from the number of targets L (the achievement key's last
+            dimension) with ``beta`` and ``goal_set``.
         beta: an individual goal pays ``1 / beta`` (> 0). Ignored when ``goal_space`` is given.
         goal_set: ``"all"``, ``"cooperative"`` or ``"individual"``. Ignored when ``goal_space`` is given.
         goals: fixed goals for every episode: ``[N]`` or ``[B, N]`` indices or names, or multi-hot
-            ``[N, L]`` / ``[B, N, L]``. ``None`` (default) draws them uniformly.
+            ``[N, L]`` / ``[B, N, L]`` (B: the flattened worlds). ``None`` (default) draws them uniformly.
         observe_other_goals: also append the other agents' goals to each observation (both-goals).
         seed: seed of the goal generator (``env.set_seed(s)`` reseeds it with ``stream_seed(s, "goals")``).
+        group: the env's agent group (default ``"agents"``).
+        achievement_key: the boolean ``[*batch, N, L]`` signal (default ``(group, "touches")``).
+        null_action: a finished agent's action: ``"env"`` (default: the env's ``null_action``, 4 on
+            ``LandmarksEnv``, else ``None``), an index, a value, or ``None`` (:mod:`.null_action`).
+        env_reward_key: where the env's own reward is kept, a name in the group; ``"env"`` (default):
+            ``"env_reward"``, or nothing when the env declares ``zero_reward`` (``LandmarksEnv``: its reward is
+            always 0); ``None``: dropped.
     """
 
     seed_stream = "goals"
@@ -109,6 +127,10 @@ class GoalConditioning(Transform):
         goals=None,
         observe_other_goals: bool = False,
         seed: int | None = None,
+        group: str = keys.AGENTS,
+        achievement_key=None,
+        null_action=ENV,
+        env_reward_key: str | None = ENV,
     ):
         super().__init__(in_keys=[], out_keys=[])
         if goal_space is None and not beta > 0:
@@ -116,6 +138,10 @@ class GoalConditioning(Transform):
         self._goal_space, self._beta, self._goal_set = goal_space, beta, goal_set
         self._fixed_goals = goals
         self.observe_other_goals = observe_other_goals
+        self.contract = GoalContract(group, achievement_key, None)
+        self._env_reward_key = env_reward_key
+        self._null_value = null_action
+        self.null_action: NullAction | None = None
         self._rng = make_generator(seed)
         self.episodes: GoalEpisodes | None = None
         self.owns_goals = True
@@ -137,19 +163,28 @@ class GoalConditioning(Transform):
         self._rng.manual_seed(int(seed))
 
     def _setup(self, observation_spec: Composite) -> None:
-        """Build the goal space and per-world state from the env's specs (first use only)."""
+        """Read the contract from the env's specs, build the goal space and per-world state (first use only)."""
         if self.episodes is not None:
             return
-        shape = observation_spec[keys.TOUCHES].shape
-        num_envs, n_agents, n_landmarks = shape[-3], shape[-2], shape[-1]
+        c = self.contract
+        parent = self.parent
+        reward_key = self._env_reward_key
+        if reward_key == ENV:
+            reward_key = None if getattr(parent.base_env, "zero_reward", False) else "env_reward"
+        c.env_reward = None if reward_key is None else (c.group, reward_key)
+        layout = c.read(observation_spec, parent.full_action_spec, parent.full_reward_spec, parent.full_done_spec)
         if self._goal_space is None:
-            self._goal_space = GoalSpace(n_landmarks, beta=self._beta, goal_set=self._goal_set)
-        elif self._goal_space.n_landmarks != n_landmarks:
-            raise ValueError(
-                f"goal_space has {self._goal_space.n_landmarks} landmarks but the env has {n_landmarks}"
-            )
-        self.episodes = GoalEpisodes(self._goal_space, num_envs, n_agents, self.observe_other_goals)
-        self.owns_goals = "goal_index" not in observation_spec[keys.AGENTS].keys()
+            self._goal_space = GoalSpace(layout.n_targets, beta=self._beta, goal_set=self._goal_set)
+        c.check_goal_space(self._goal_space, layout)
+        self.layout = layout
+        device = layout.device
+        if self._rng.device != device:  # a generator on the data's device, seeded from this one
+            self._rng = make_generator(int(torch.randint(0, 2**62, (), generator=self._rng)), device)
+        self.episodes = GoalEpisodes(self._goal_space, layout.num_worlds, layout.n_agents, self.observe_other_goals,
+                                     device=device)
+        value = env_null_action(parent) if self._null_value == ENV else self._null_value
+        self.null_action = NullAction(value, parent.full_action_spec[c.action], layout.group_shape)
+        self.owns_goals = c.goal_index not in observation_spec.keys(True)
         if self._fixed_goals is not None:
             self.set_goals(self._fixed_goals)
 
@@ -177,34 +212,36 @@ class GoalConditioning(Transform):
                 f"goals must be given per agent, shape [n_agents={N}] or [num_envs={B}, n_agents={N}] "
                 f"(plus a last dimension of {self.goal_space.n_landmarks} for multi-hot), got {tuple(index.shape)}"
             )
-        self._fixed_goals = index.clone()
+        self._fixed_goals = index.clone().to(ep.done.device)
 
     # ------------------------------------------------------------------------------------------- specs
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         self._setup(observation_spec)
-        ep = self.episodes
-        agents = observation_spec[keys.AGENTS]
-        obs = agents["observation"]
-        B, N = ep.num_envs, ep.n_agents
-        device = obs.device
-        agents["observation"] = Unbounded((B, N, obs.shape[-1] + ep.goal_size), device=device)
+        c, ep, layout = self.contract, self.episodes, self.layout
+        shape, device = layout.group_shape, layout.device
+        obs = observation_spec[c.observation]
+        observation_spec[c.observation] = Unbounded((*shape, obs.shape[-1] + ep.goal_size), dtype=obs.dtype,
+                                                    device=obs.device)
         if self.owns_goals:
-            agents["goal"] = Unbounded((B, N, self.goal_space.n_landmarks), device=device)
-            agents["goal_index"] = Categorical(self.goal_space.n_goals, shape=(B, N), device=device)
-        agents["mask"] = Categorical(n=2, shape=(B, N), dtype=torch.bool, device=device)
-        agents["episode_reward"] = Unbounded((B, N, 1), device=device)
+            observation_spec[c.goal] = Unbounded((*shape, self.goal_space.n_landmarks), device=device)
+            observation_spec[c.goal_index] = Categorical(self.goal_space.n_goals, shape=shape, device=device)
+        observation_spec[c.mask] = Categorical(n=2, shape=shape, dtype=torch.bool, device=device)
+        observation_spec[c.episode_reward] = Unbounded((*shape, 1), device=device)
+        if c.env_reward is not None:
+            observation_spec[c.env_reward] = self.parent.full_reward_spec[c.reward].clone()
         return observation_spec
 
     def transform_done_spec(self, done_spec: Composite) -> Composite:
-        """Adds the per-agent ``done``/``terminated``/``truncated`` ``[B, N, 1]`` (module docstring)."""
+        """Adds (or keeps, when the env has them) the per-agent ``done``/``terminated``/``truncated``
+        ``[*batch, N, 1]`` (module docstring)."""
         if self.episodes is None:
             self._setup(self.parent.observation_spec)
-        B, N = self.episodes.num_envs, self.episodes.n_agents
-        flag = dict(n=2, shape=(B, N, 1), dtype=torch.bool, device=done_spec.device)
-        done_spec[keys.AGENTS] = Composite(
-            done=Categorical(**flag), terminated=Categorical(**flag), truncated=Categorical(**flag),
-            shape=(B, N), device=done_spec.device,
-        )
+        c, shape = self.contract, self.layout.group_shape
+        flag = dict(n=2, shape=(*shape, 1), dtype=torch.bool, device=self.layout.device)
+        if c.group not in done_spec.keys():
+            done_spec[c.group] = Composite(shape=shape, device=done_spec.device)
+        for key in (c.done, c.terminated, c.truncated):
+            done_spec[key] = Categorical(**flag)
         return done_spec
 
     # ------------------------------------------------------------------------------------------- reset
@@ -212,55 +249,76 @@ class GoalConditioning(Transform):
         if self.episodes is None:
             self._setup(self.parent.observation_spec)
         ep = self.episodes
-        env_ids = keys.reset_env_ids(tensordict, ep.num_envs)
+        env_ids = keys.reset_env_ids(tensordict, ep.num_envs, device=ep.done.device)
         if env_ids.numel():
             ep.start(env_ids, self._goals_for(env_ids, tensordict_reset))
+        c = self.contract
+        if c.env_reward is not None:
+            tensordict_reset.set(c.env_reward, self.parent.full_reward_spec[c.reward].zero())
         return self._write(tensordict_reset, truncated=None)
 
     def _goals_for(self, env_ids: torch.Tensor, tensordict_reset: TensorDictBase) -> torch.Tensor:
         if not self.owns_goals:  # read from the owner's reset output
-            return tensordict_reset.get(keys.GOAL_INDEX).cpu()[env_ids]
+            return tensordict_reset.get(self.contract.goal_index).reshape(self.episodes.done.shape)[env_ids]
         if self._fixed_goals is not None:
             return self._fixed_goals[env_ids]
         return self.goal_space.sample((env_ids.numel(), self.episodes.n_agents), self._rng)
 
     # -------------------------------------------------------------------------------------------- step
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get(keys.ACTION)
-        B, N = self.episodes.done.shape
-        if action.numel() != B * N:  # the env would say so too, but the reshape below fails first
-            raise ValueError(f"('agents', 'action') has shape {tuple(action.shape)}; expected one action index per "
-                             f"agent, shape [{B}, {N}] or [{B}, {N}, 1] (one-hot actions: pass action.argmax(-1))")
-        nulled = self.episodes.null_finished(action.cpu().reshape(B, N))
-        tensordict.set(keys.ACTION, nulled.reshape(action.shape).to(action.device))
+        c, layout = self.contract, self.layout
+        action = tensordict.get(c.action)
+        shape = layout.group_shape
+        if self.null_action.kind == "index" and (action.shape[: len(shape)] != shape or action.numel() != shape.numel()):
+            raise ValueError(f"{c.action} has shape {tuple(action.shape)}; expected one action index per agent, "
+                             f"shape {list(shape)} or {[*shape, 1]} (one-hot actions: pass action.argmax(-1))")
+        finished = self.episodes.done.reshape(shape)
+        tensordict.set(c.action, self.null_action.apply(action, finished))
         return tensordict
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        reward, _ = self.episodes.step(next_tensordict.get(keys.TOUCHES).cpu())
-        device = next_tensordict.get(keys.TOUCHES).device
-        next_tensordict.set(keys.REWARD, reward.unsqueeze(-1).to(device))
-        truncated = next_tensordict.get(keys.TRUNCATED)
-        terminated = next_tensordict.get(keys.TERMINATED) | self.episodes.all_done.unsqueeze(-1).to(device)
-        next_tensordict.set(keys.TERMINATED, terminated)
-        next_tensordict.set(keys.DONE, terminated | truncated)
-        return self._write(next_tensordict, truncated=truncated)
+        c, layout = self.contract, self.layout
+        signal = next_tensordict.get(c.achievement)
+        reward, _ = self.episodes.step(signal.reshape(layout.num_worlds, layout.n_agents, layout.n_targets))
+        if c.env_reward is not None:
+            next_tensordict.set(c.env_reward, next_tensordict.get(c.reward))
+        next_tensordict.set(c.reward, reward.reshape(layout.reward_shape).to(layout.reward_dtype))
+        truncated = next_tensordict.get(keys.TRUNCATED, None)
+        next_tensordict = self._write(next_tensordict, truncated=truncated)
+        everyone = next_tensordict.get(c.terminated).reshape(layout.num_worlds, -1).all(-1)
+        everyone = everyone.reshape(*layout.batch_shape, 1)
+        if layout.root_terminated:
+            next_tensordict.set(keys.TERMINATED, next_tensordict.get(keys.TERMINATED) | everyone)
+        next_tensordict.set(keys.DONE, next_tensordict.get(keys.DONE) | everyone)
+        return next_tensordict
 
     def _write(self, td: TensorDictBase, truncated: torch.Tensor | None) -> TensorDictBase:
-        ep = self.episodes
-        device = td.get(keys.TOUCHES).device
-        obs = td.get(keys.OBSERVATION)
-        td.set(keys.OBSERVATION, torch.cat([obs, ep.goal_observation().to(device)], dim=-1))
+        c, ep, layout = self.contract, self.episodes, self.layout
+        shape = layout.group_shape
+        obs = td.get(c.observation)
+        goal_obs = ep.goal_observation().reshape(*shape, -1).to(obs.dtype)
+        td.set(c.observation, torch.cat([obs, goal_obs], dim=-1))
         if self.owns_goals:
-            td.set(keys.GOAL, self.goal_space.multi_hot(ep.goal_index).to(device))
-            td.set(keys.GOAL_INDEX, ep.goal_index.clone().to(device))
-        terminated = ep.done.unsqueeze(-1).to(device, copy=True)  # copies: the buffers change at the next reset
+            td.set(c.goal, self.goal_space.multi_hot(ep.goal_index).reshape(*shape, -1))
+            td.set(c.goal_index, ep.goal_index.reshape(shape).clone())
+        terminated = ep.done.reshape(*shape, 1).clone()  # copies: the buffers change at the next reset
+        own = layout.agent_ends and td.get(c.terminated, None) is not None  # the env's own per-agent ends
+        if own:
+            terminated = terminated | td.get(c.terminated)
         cut = torch.zeros_like(terminated) if truncated is None else truncated.unsqueeze(-2) & ~terminated
+        if own and td.get(c.truncated, None) is not None:
+            cut = cut | (td.get(c.truncated) & ~terminated)
         done = terminated | cut
-        td.set(keys.AGENT_TERMINATED, terminated)
-        td.set(keys.AGENT_TRUNCATED, cut)
-        td.set(keys.AGENT_DONE, done)
-        td.set(keys.AGENT_MASK, ~done.squeeze(-1))
-        td.set(keys.EPISODE_REWARD, ep.episode_reward.unsqueeze(-1).to(device, copy=True))
+        if own:
+            done = done | td.get(c.done)
+        mask = ~done.squeeze(-1)
+        if layout.env_mask and td.get(c.mask, None) is not None:
+            mask = mask & td.get(c.mask)
+        td.set(c.terminated, terminated)
+        td.set(c.truncated, cut)
+        td.set(c.done, done)
+        td.set(c.mask, mask)
+        td.set(c.episode_reward, ep.episode_reward.reshape(*shape, 1).clone())
         return td
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
