@@ -67,6 +67,8 @@ class LandmarksEnv(EnvBase):
 
     null_action = NULL_ACTION
     """A finished agent's action (no force, no turn): what the goal layer's ``null_action="env"`` reads."""
+    seed_bits = 63
+    """Its spawn generator takes 63-bit seeds (:func:`~torchrl_decimsap.seeding.stream_seed`'s, unreduced)."""
     zero_reward = True
     """The env's own reward is always 0: the goal layer keeps no copy of it (``env_reward_key="env"``)."""
 

@@ -45,8 +45,9 @@ from torchrl.objectives.multiagent import IPPOLoss, MAPPOLoss
 
 from .. import keys
 from ..config import AlgorithmConfig, ModelConfig
+from .action_head import action_head
 from .member_adam import MemberAdam, clip_grad_norm_per_member
-from .models import LOGITS, STATE_VALUE
+from .models import DISTRIBUTION_KEYS, LOGITS, STATE_VALUE
 from .population_mlp import PopulationMLP
 from .recurrent import RecurrentNet, recurrent_values
 from .standardization import standardize, standardize_per_member
@@ -66,7 +67,7 @@ class _KLPenalty:
 
     def _log_weight(self, tensordict, adv_shape):
         out = super()._log_weight(tensordict, adv_shape=adv_shape)
-        self.last_dist = out[1]
+        self.last_dist, self.last_kl_approx = out[1], out[2]
         return out
 
 
@@ -95,6 +96,9 @@ class PPOLearner(nn.Module):
                  sequence_length: int | None = None):
         super().__init__()
         self.cfg = cfg
+        self.head = action_head(getattr(actor, "action_head", None))
+        """The policy's action distribution (:mod:`.action_head`): the KL is exact for discrete actions, the
+        sample estimate ``old - new`` log-probability for continuous ones."""
         self.recurrent = any(isinstance(m, RecurrentNet) for m in (*actor.modules(), *critic.modules()))
         self.sequence_length = ModelConfig.sequence_length if sequence_length is None else sequence_length
         if isinstance(self.sequence_length, bool) or not isinstance(self.sequence_length, int) \
@@ -127,7 +131,7 @@ class PPOLearner(nn.Module):
         # What a minibatch needs: the networks' inputs, the loss's entries, and the old logits for the KL.
         # Gathering only these (not the whole batch, "next" included) is most of the cost of slicing a minibatch.
         used = [*actor.in_keys, *critic.in_keys, keys.ACTION, LOG_PROB, ADVANTAGE,
-                self.loss.tensor_keys.value_target, VALID, LOGITS]
+                self.loss.tensor_keys.value_target, VALID, *DISTRIBUTION_KEYS[self.head.kind]]
         self._minibatch_keys = list(dict.fromkeys(used))
         self.register_buffer("kl_coeff", torch.tensor(float(cfg.kl_coeff)))
 
@@ -181,12 +185,14 @@ class PPOLearner(nn.Module):
         cfg = self.cfg
         if self.decoupled:
             self._centre_on_proximal(flat)
-        flat = self._with_old_distribution(flat)
+        if self.head.discrete:
+            flat = self._with_old_distribution(flat)
         n = flat.batch_size[0]
         sums: dict[str, float] = {}
         count, kls = 0, []
         for _ in range(cfg.epochs):
-            order = torch.randperm(n, generator=generator)
+            order = torch.randperm(n, generator=generator,  # on the generator's device, then the data's
+                                   device=None if generator is None else generator.device).to(flat.device)
             for start in range(0, n - size + 1, size):
                 mb = self._minibatch(flat, order[start : start + size])
                 out = self.loss(mb)
@@ -235,7 +241,8 @@ class PPOLearner(nn.Module):
         weight = torch.where(flat.get(VALID), (proximal - flat.get(LOG_PROB)).exp(), torch.ones_like(proximal))
         flat.set(ADVANTAGE, flat.get(ADVANTAGE) * weight.reshape(flat.get(ADVANTAGE).shape))
         flat.set(LOG_PROB, proximal)
-        flat.set(LOGITS, inputs.get(LOGITS))
+        for key in DISTRIBUTION_KEYS[self.head.kind]:
+            flat.set(key, inputs.get(key))
 
     @staticmethod
     def _minibatch(flat: TensorDictBase, index: torch.Tensor) -> TensorDictBase:
@@ -259,7 +266,14 @@ class PPOLearner(nn.Module):
         ``torch.distributions.kl_divergence`` of two ``Categorical`` (``_kl_categorical_categorical``), op for op,
         from the old distribution's numbers stored in ``mb`` (:meth:`_with_old_distribution`) and the new one the
         loss built (``last_dist``). Without a KL penalty the KL is only measured: no graph is built for it.
+        Continuous actions (no closed form for TanhNormal): the mean over the valid steps of old minus new
+        log-probability of the taken actions (the loss's ``kl_approx``).
         """
+        if not self.head.discrete:
+            with torch.set_grad_enabled(torch.is_grad_enabled() and bool(self.kl_coeff > 0)):
+                kl = self.loss.last_kl_approx.reshape(mb.get(VALID).shape)
+                valid = mb.get(VALID)
+                return (kl * valid).sum() / valid.sum().clamp(min=1)
         new = self.loss.last_dist
         with torch.set_grad_enabled(torch.is_grad_enabled() and bool(self.kl_coeff > 0)):
             old_probs = mb.get(OLD_PROBS)

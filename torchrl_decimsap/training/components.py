@@ -81,12 +81,14 @@ def build_collection(cfg: TrainConfig, num_envs: int, worker: int | None = None,
         env.append_transform(InitTracker())
         env.append_transform(recurrent_primers(num_envs, e.n_agents, m.hidden))
     obs_dim = env.observation_spec[keys.OBSERVATION].shape[-1]
-    actor = make_actor(obs_dim, e.n_agents, m.hidden, m.layers, m.activation, cfg.device, m.name, cfg.population)
-    critic = make_critic(cfg.algorithm.name, obs_dim, e.n_agents, base.n_landmarks, m.hidden, m.layers,
-                         m.activation, cfg.device, m.name, cfg.population)
+    action_spec = env.full_action_spec[keys.ACTION]
+    actor = make_actor(obs_dim, e.n_agents, m.hidden, m.layers, m.activation, cfg.device, m.name, cfg.population,
+                       action_spec=action_spec)
+    critic = make_critic(cfg.algorithm.name, obs_dim, e.n_agents, goal_space.n_targets, m.hidden, m.layers,
+                         m.activation, cfg.device, m.name, cfg.population, action_spec=action_spec)
     policy = actor
     if recurrent:  # the critic runs during collection too, so that its hidden state is carried
-        features = critic_input_module(cfg.algorithm.name)
+        features = critic_input_module(cfg.algorithm.name, actor.action_head)
         policy = TensorDictSequential(actor, *([features] if features else []), critic)
     return Collection(env, coordinator, actor, critic, policy)
 

@@ -263,3 +263,21 @@ def goal_env(
 
 def stream(seed: int | None, name: str) -> int | None:
     return None if seed is None else stream_seed(seed, name)
+
+
+def goal_layer(env: TransformedEnv) -> tuple[GoalCoordinator | None, GoalConditioning]:
+    """The coordinator (``None`` without one) and the conditioning of a goal stack, wherever they sit among its
+    transforms (TorchRL merges the transforms of nested ``TransformedEnv`` into one ``Compose``, so on an env
+    with transforms of its own ``env.transform[0]`` is not the coordinator)."""
+    found, pending = [], [env.transform]
+    while pending:
+        t = pending.pop(0)
+        if isinstance(t, Compose):
+            pending[:0] = list(t.transforms)
+        else:
+            found.append(t)
+    coordinators = [t for t in found if isinstance(t, GoalCoordinator)]
+    conditionings = [t for t in found if isinstance(t, GoalConditioning)]
+    if not conditionings:
+        raise ValueError("this env has no GoalConditioning transform: it is not a goal stack (see goal_env)")
+    return (coordinators[0] if coordinators else None), conditionings[0]

@@ -61,7 +61,7 @@ from ..goal_episodes import GoalEpisodes
 from ..goals import GoalSpace
 from ..seeding import make_generator, stream_seed
 from .contract import GoalContract
-from .null_action import ENV, NullAction, env_null_action
+from .null_action import ENV, NullAction, env_attribute, env_null_action
 
 
 def seed_stack(env: TransformedEnv, seed: int | None = None, static_seed: bool = False) -> int | None:
@@ -74,7 +74,8 @@ def seed_stack(env: TransformedEnv, seed: int | None = None, static_seed: bool =
     (``seed`` itself with ``static_seed``).
     """
     root = int(torch.randint(0, 2**62, ())) if seed is None else int(seed)
-    env.base_env.set_seed(stream_seed(root, "spawn"))
+    bits = env_attribute(env, "seed_bits", 32)  # VMAS, PettingZoo and gymnasium take 32-bit seeds
+    env.base_env.set_seed(stream_seed(root, "spawn") % 2**bits)
     pending = [env.transform]
     while pending:  # the transforms of the stack, nested Composes included
         t = pending.pop()
@@ -170,7 +171,7 @@ class GoalConditioning(Transform):
         parent = self.parent
         reward_key = self._env_reward_key
         if reward_key == ENV:
-            reward_key = None if getattr(parent.base_env, "zero_reward", False) else "env_reward"
+            reward_key = None if env_attribute(parent, "zero_reward", False) else "env_reward"
         c.env_reward = None if reward_key is None else (c.group, reward_key)
         layout = c.read(observation_spec, parent.full_action_spec, parent.full_reward_spec, parent.full_done_spec)
         if self._goal_space is None:

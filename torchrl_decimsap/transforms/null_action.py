@@ -21,13 +21,19 @@ from torchrl.data import Categorical, OneHot, TensorSpec
 ENV = "env"
 
 
+def env_attribute(env, name: str, default=None):
+    """A class attribute the base env declares (``null_action``, ``zero_reward``, ``seed_bits``), through
+    ``TransformedEnv``; read from the class, so a batched env's workers are never asked."""
+    from torchrl.envs import TransformedEnv
+
+    while isinstance(env, TransformedEnv):
+        env = env.base_env
+    return getattr(type(env), name, default)
+
+
 def env_null_action(env) -> int | None:
-    """The ``null_action`` the env declares (through wrappers and transforms), or ``None``."""
-    while env is not None:
-        if getattr(env, "null_action", None) is not None:
-            return env.null_action
-        env = getattr(env, "base_env", None) if getattr(env, "base_env", None) is not env else None
-    return None
+    """The ``null_action`` the env declares, or ``None``."""
+    return env_attribute(env, "null_action")
 
 
 class NullAction:
