@@ -5,23 +5,35 @@ the Cooperative Landmarks world (:mod:`torchrl_decimsap.envs`), its goal space (
 goal-conditioned and goal-coordination transforms (:mod:`torchrl_decimsap.transforms`), the coordination
 strategies and the Goal-coordination game (:mod:`torchrl_decimsap.coordination`), goal samplers
 (:mod:`torchrl_decimsap.samplers`) and the training-time measures (:mod:`torchrl_decimsap.measures`).
+
+The names below are imported lazily, on first use: ``import torchrl_decimsap`` and the goal layer
+(transforms, coordination, learners) import neither pymunk nor pettingzoo nor gymnasium; only the world
+(:mod:`torchrl_decimsap.envs`) needs them.
 """
 
-from .envs import LandmarksEnv, Layout, Landmark, get_layout, parallel_env, register_layout
-from .goals import GoalSpace
-from .transforms import GoalConditioning, GoalCoordinator, goal_env
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "GoalConditioning",
-    "GoalCoordinator",
-    "GoalSpace",
-    "Landmark",
-    "LandmarksEnv",
-    "Layout",
-    "get_layout",
-    "parallel_env",
-    "goal_env",
-    "register_layout",
-]
+_EXPORTS = {
+    "GoalConditioning": "transforms", "GoalCoordinator": "transforms", "PositionsToAchievement": "transforms",
+    "goal_env": "transforms", "goal_layer": "transforms", "GoalSpace": "goals",
+    "Landmark": "envs", "LandmarksEnv": "envs", "Layout": "envs", "get_layout": "envs", "parallel_env": "envs",
+    "register_layout": "envs",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])

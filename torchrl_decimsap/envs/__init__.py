@@ -1,21 +1,30 @@
-"""The Cooperative Landmarks world: layouts, the batched pymunk world, the TorchRL and PettingZoo envs."""
+"""The Cooperative Landmarks world: layouts, the batched pymunk world, the TorchRL and PettingZoo envs.
 
-from .landmarks import LandmarksEnv
-from .layouts import LAYOUTS, Landmark, Layout, get_layout, register_layout
-from .pettingzoo import LandmarksParallelEnv, parallel_env
-from .world import NULL_ACTION, LandmarksWorld, decode_action, encode_action
+Imported lazily: the layouts (:mod:`.layouts`) and actions (:mod:`.actions`) need no physics, so configs and the
+goal layer read them without importing pymunk; the world and the envs import it on first use.
+"""
 
-__all__ = [
-    "LAYOUTS",
-    "Landmark",
-    "LandmarksEnv",
-    "LandmarksParallelEnv",
-    "LandmarksWorld",
-    "Layout",
-    "NULL_ACTION",
-    "decode_action",
-    "encode_action",
-    "get_layout",
-    "parallel_env",
-    "register_layout",
-]
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "LandmarksEnv": "landmarks", "LAYOUTS": "layouts", "Landmark": "layouts", "Layout": "layouts",
+    "get_layout": "layouts", "register_layout": "layouts", "LandmarksParallelEnv": "pettingzoo",
+    "parallel_env": "pettingzoo", "NULL_ACTION": "actions", "LandmarksWorld": "world", "decode_action": "actions",
+    "encode_action": "actions",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
