@@ -56,9 +56,10 @@ class NullAction:
             if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < n:
                 raise ValueError(f"null_action={value!r} is not an action of the env's {type(spec).__name__}({n}) "
                                  f"action spec; allowed: an integer in 0..{n - 1}, or None (the mask alone)")
-            action = torch.tensor(value, dtype=spec.dtype, device=spec.device)
+            action = torch.tensor(value, dtype=torch.long, device=spec.device)
             if self.kind == "onehot":
-                action = torch.nn.functional.one_hot(action.long(), n).to(spec.dtype)
+                action = torch.nn.functional.one_hot(action, n)
+            action = action.to(spec.dtype)
             action = action.reshape(one.shape) if one.shape.numel() == action.numel() else action
         else:
             action = torch.as_tensor(value, dtype=spec.dtype, device=spec.device)
