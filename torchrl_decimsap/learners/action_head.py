@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import torch
 from torchrl.data import Bounded, Categorical, OneHot, TensorSpec, Unbounded
 
+from ..envs.actions import N_ACTIONS  # no physics: the world's package imports lazily
+
 KINDS = ("categorical", "onehot", "tanh_normal")
 
 
@@ -56,8 +58,6 @@ class ActionHead:
 
 def landmarks_head() -> ActionHead:
     """The default head: the Cooperative Landmarks world's categorical actions."""
-    from ..envs.actions import N_ACTIONS
-
     return ActionHead("categorical", N_ACTIONS)
 
 
@@ -77,7 +77,7 @@ def action_head(spec: TensorSpec | ActionHead | None, n_agents: int | None = Non
                              f"supported")
         return ActionHead("categorical", int(spec.space.n))
     if isinstance(spec, Bounded) and not spec.dtype.is_floating_point:
-        raise ValueError(f"an integer Bounded action spec is not supported; use a Categorical spec")
+        raise ValueError("an integer Bounded action spec is not supported; use a Categorical spec")
     if isinstance(spec, Bounded):
         low = spec.space.low.reshape(-1, spec.shape[-1])[0]
         high = spec.space.high.reshape(-1, spec.shape[-1])[0]
