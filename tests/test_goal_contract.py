@@ -24,7 +24,8 @@ class TargetsEnv(EnvBase):
     """A user's own env: N agents on a line with L targets at 0, 1, ..., L-1; action k moves an agent to
     position k (k < L) or leaves it (k == L, the "stay" action). Reports the positions, no touches."""
 
-    def __init__(self, batch=(4,), n_agents=2, n_targets=3, signal=False, action="categorical", device="cpu"):
+    def __init__(self, batch=(4,), n_agents=2, n_targets=3, signal=False, action="categorical", device="cpu",
+                 agent_ends=False):
         super().__init__(batch_size=torch.Size(batch), device=device)
         B, N, L = tuple(batch), n_agents, n_targets
         self.L = L
@@ -47,7 +48,11 @@ class TargetsEnv(EnvBase):
         self.done_spec = Composite(done=Categorical(2, (*B, 1), dtype=torch.bool, device=device),
                                    terminated=Categorical(2, (*B, 1), dtype=torch.bool, device=device),
                                    shape=B, device=device)
-        self.signal, self.kind = signal, action
+        if agent_ends:  # the env's own per-agent ends: an agent that moves to the last target is out
+            flag = dict(n=2, shape=(*B, N, 1), dtype=torch.bool, device=device)
+            self.done_spec["agents"] = Composite(done=Categorical(**flag), terminated=Categorical(**flag),
+                                                 truncated=Categorical(**flag), **group)
+        self.signal, self.kind, self.agent_ends = signal, action, agent_ends
         self.pos = torch.full((*B, N, 1), -5.0, device=device)
 
     def _obs(self):
@@ -56,10 +61,16 @@ class TargetsEnv(EnvBase):
             agents["touches"] = (self.pos == torch.arange(self.L, device=self.device)).bool()
         return agents
 
+    def _ends(self, agents):
+        if self.agent_ends:
+            out = self.pos == self.L - 1
+            agents.update(done=out, terminated=out.clone(), truncated=torch.zeros_like(out))
+        return agents
+
     def _reset(self, td):
         self.pos.fill_(-5.0)
         B = self.batch_size
-        return TensorDict({"agents": TensorDict(self._obs(), batch_size=(*B, self.pos.shape[-2])),
+        return TensorDict({"agents": TensorDict(self._ends(self._obs()), batch_size=(*B, self.pos.shape[-2])),
                            "done": torch.zeros(*B, 1, dtype=torch.bool, device=self.device),
                            "terminated": torch.zeros(*B, 1, dtype=torch.bool, device=self.device)}, B,
                           device=self.device)
@@ -73,6 +84,7 @@ class TargetsEnv(EnvBase):
         B = self.batch_size
         agents = self._obs()
         agents["reward"] = torch.full((*B, self.pos.shape[-2], 1), 7.0, device=self.device)  # the env's own
+        self._ends(agents)
         return TensorDict({"agents": TensorDict(agents, batch_size=(*B, self.pos.shape[-2])),
                            "done": torch.zeros(*B, 1, dtype=torch.bool, device=self.device),
                            "terminated": torch.zeros(*B, 1, dtype=torch.bool, device=self.device)}, B,
@@ -116,6 +128,23 @@ def test_a_wrong_target_pays_nothing_and_a_user_rule_changes_what_counts():
     assert (env.step(td).get(("next", keys.REWARD)) == 0).all()
     td = env.reset().set(keys.ACTION, torch.tensor([[0, 0]] * 4))  # both on it
     assert (env.step(td).get(("next", keys.REWARD)) == 0.5).all()
+
+
+def test_the_envs_own_per_agent_ends_are_kept_and_the_goal_ends_added():
+    """Agent 0 leaves by the env's own rule (onto the last target) while agent 1 achieves its goal: both are done,
+    agent 0 terminated by the env with no reward, agent 1 by its goal; the world ends only when both are."""
+    env = TransformedEnv(positions(TargetsEnv(agent_ends=True)), GoalConditioning(GoalSpace(3, goal_set="individual"),
+                                                                                goals=["100", "100"], null_action=3))
+    check_env_specs(env, seed=0)
+    td = env.reset().set(keys.ACTION, torch.tensor([[2, 3]] * 4))  # agent 0 out, agent 1 stays
+    nxt = env.step(td).get("next")
+    assert nxt.get(keys.AGENT_DONE)[..., 0, 0].all() and not nxt.get(keys.AGENT_DONE)[..., 1, 0].any()
+    assert nxt.get(keys.AGENT_MASK).tolist() == [[False, True]] * 4 and not nxt.get(keys.DONE).any()
+    assert (nxt.get(keys.REWARD) == 0).all()
+    td = nxt.set(keys.ACTION, torch.tensor([[3, 0]] * 4))  # agent 1 onto its goal's target
+    nxt = env.step(td).get("next")
+    assert nxt.get(keys.AGENT_TERMINATED).all() and nxt.get(keys.DONE).all()
+    assert nxt.get(keys.REWARD)[..., 1, 0].eq(0.5).all() and nxt.get(keys.REWARD)[..., 0, 0].eq(0).all()
 
 
 def test_positions_to_achievement_box_margin_and_targets_from_a_key():

@@ -47,9 +47,12 @@ class GoalEpisodes:
         self.done[env_ids] = False
         self.episode_reward[env_ids] = 0.0
 
-    def step(self, touches: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Rewards ``[B, N]`` and newly achieved ``[B, N]`` for this step's touches ``[B, N, L]``."""
+    def step(self, touches: torch.Tensor, ended: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Rewards ``[B, N]`` and newly achieved ``[B, N]`` for this step's touches ``[B, N, L]``; ``ended``
+        ``[B, N]``: agents the env itself had already ended (no goal reward after that)."""
         achieved = self.goal_space.achieved_by(self.goal_index, touches) & ~self.done
+        if ended is not None:
+            achieved = achieved & ~ended
         reward = achieved * self.goal_space.reward(self.goal_index)
         self.done |= achieved
         self.episode_reward += reward

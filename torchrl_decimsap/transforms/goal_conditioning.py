@@ -280,7 +280,10 @@ class GoalConditioning(Transform):
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         c, layout = self.contract, self.layout
         signal = next_tensordict.get(c.achievement)
-        reward, _ = self.episodes.step(signal.reshape(layout.num_worlds, layout.n_agents, layout.n_targets))
+        ended = tensordict.get(c.done, None) if layout.agent_ends else None  # ended before this step, by the env
+        if ended is not None:
+            ended = ended.reshape(layout.num_worlds, layout.n_agents)
+        reward, _ = self.episodes.step(signal.reshape(layout.num_worlds, layout.n_agents, layout.n_targets), ended)
         if c.env_reward is not None:
             next_tensordict.set(c.env_reward, next_tensordict.get(c.reward))
         next_tensordict.set(c.reward, reward.reshape(layout.reward_shape).to(layout.reward_dtype))
