@@ -17,8 +17,10 @@ same way.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from .coordination import GcgConfig, StrategyConfig, strategy_config_class
+from .env_factory import check_factory, is_factory, n_targets
 from .envs.layouts import LAYOUTS
 from .goals import GOAL_SETS
 from .samplers import SAMPLERS
@@ -38,11 +40,47 @@ SEED_LIMIT = 2**63 - 1
 
 @dataclass
 class EnvConfig:
-    layout: str = setting("landmarks3", choices=lambda: LAYOUTS)
+    """The world: Cooperative Landmarks on ``layout``, or a user's env from the factory ``_target_``
+    (:mod:`torchrl_decimsap.env_factory`, docs/YOUR_ENV.md "In the app")."""
+
+    layout: str = "landmarks3"
+    """Cooperative Landmarks' layout (one of :data:`~torchrl_decimsap.envs.layouts.LAYOUTS`); with ``_target_``,
+    a name for the world (in run names, titles and the report)."""
     n_agents: int = setting(2, ge=1)
     max_steps: int | None = setting(None, ge=1, optional="the layout's time limit")
     num_envs: int = setting(128, ge=1)
     goal_set: str = setting("all", choices=GOAL_SETS)
+    _target_: str | None = None
+    """A factory ``f(num_envs, device, seed, max_steps, **kwargs)`` returning a TorchRL multi-agent env (dotted
+    path); null: ``LandmarksEnv``."""
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    """The factory's own keyword arguments."""
+    n_targets: int | None = setting(None, ge=1, optional="the layout's landmarks (Cooperative Landmarks)")
+    """L, the targets of the factory env's achievement key (checked against its spec)."""
+    achievement_key: str = "agents.touches"
+    """The factory env's achievement key, dotted (the contract: :mod:`torchrl_decimsap.transforms.contract`)."""
+    null_action: Any = "env"
+    """A finished agent's action on the factory env: an index, a value, null (the mask alone), or ``env`` (the
+    env class's ``null_action``) (:mod:`torchrl_decimsap.transforms.null_action`)."""
+    env_reward_key: str | None = "env"
+    """Where the factory env's own reward is kept in the group (``env``: ``env_reward``; null: dropped)."""
+
+    def check(self, prefix: str) -> None:
+        if self._target_ is None:
+            if self.layout not in LAYOUTS:
+                raise ConfigError(f"{prefix}layout={self.layout!r} is not allowed; allowed: one of "
+                                  f"{sorted(LAYOUTS)} (or a factory env: {prefix}_target_=<package.module.function>)")
+            changed = [f"{prefix}{name}" for name, default in (("n_targets", None), ("achievement_key", "agents.touches"),
+                                                                ("null_action", "env"), ("env_reward_key", "env"))
+                       if getattr(self, name) != default] + ([f"{prefix}kwargs"] if self.kwargs else [])
+            if changed:
+                raise ConfigError(f"{', '.join(changed)} apply to a factory env only ({prefix}_target_ is null: "
+                                  f"Cooperative Landmarks); set {prefix}_target_ or leave them at their defaults")
+            return
+        for name in ("n_targets", "max_steps"):
+            if getattr(self, name) is None:
+                raise ConfigError(f"{prefix}{name} is null but {prefix}_target_={self._target_!r} is set; allowed: "
+                                  f"an integer >= 1 (a factory env's {'targets L' if name == 'n_targets' else 'time limit'})")
 
 
 @dataclass
@@ -147,8 +185,8 @@ class TrainConfig:
     """Evaluation episodes per goal."""
     eval_deterministic: bool = False
     """Evaluate with the policy's mode instead of sampled actions (both evaluation protocols)."""
-    eval_authors: bool = True
-    """Also run the authors' fixed-budget evaluation (``eval_authors_every``; SPEC 6 "The authors' measure",
+    eval_authors: bool | None = None
+    """null (default): on for Cooperative Landmarks, off for a factory env (``env._target_``). Also run the authors' fixed-budget evaluation (``eval_authors_every``; SPEC 6 "The authors' measure",
     :mod:`torchrl_decimsap.training.authors_evaluation`): logs ``eval/reward_normalized_authors`` and
     ``eval/authors_episodes``, the numbers to compare with the paper; ``eval/reward_normalized`` stays primary."""
     eval_authors_every: int = setting(4, ge=1)
@@ -191,12 +229,23 @@ class TrainConfig:
             if self.model.name != "mlp":
                 raise ConfigError(f"population={self.population} with model={self.model.name} is not supported yet; "
                                   f"allowed with a population: model=mlp")
+        if is_factory(self.env):
+            if self.population is not None:
+                raise ConfigError(f"population={self.population} with a factory env (env._target_) is not supported "
+                                  f"yet (cross-play and roles are built on Cooperative Landmarks); allowed: "
+                                  f"population=null")
         _check_pieces(self)
+        if is_factory(self.env):
+            check_factory(self.env, self.device)
+
+    @property
+    def authors_evaluation(self) -> bool:
+        """Whether the run plays the authors' evaluation: ``eval_authors``, or when null, Cooperative Landmarks."""
+        return (not is_factory(self.env)) if self.eval_authors is None else self.eval_authors
 
 
 def _check_pieces(cfg: TrainConfig) -> None:
     """Build the pure pieces (goal space, strategy, sampler; no env) so that their own checks run now."""
-    from .envs.layouts import get_layout
     from .goals import GoalSpace
     from .samplers import make_sampler
     try:
@@ -208,7 +257,7 @@ def _check_pieces(cfg: TrainConfig) -> None:
                           f"{type(cfg.coordinator).__name__}; choose the strategy with coordinator=<name> (in Python: "
                           f"cfg.coordinator = {expected.__name__}())")
     try:
-        goal_space = GoalSpace(len(get_layout(cfg.env.layout).landmarks), beta=cfg.beta, goal_set=cfg.env.goal_set)
+        goal_space = GoalSpace(n_targets(cfg.env), beta=cfg.beta, goal_set=cfg.env.goal_set)
         build_strategy(cfg, goal_space)
         make_sampler(cfg.sampler.name, cfg.population or cfg.env.n_agents, goal_space.n_goals, **cfg.sampler.kwargs())
     except ValueError as error:

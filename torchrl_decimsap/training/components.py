@@ -17,13 +17,13 @@ from torchrl.envs import InitTracker
 
 from .. import keys
 from ..config import TrainConfig, build_strategy, validate
-from ..envs import LandmarksEnv
+from ..env_factory import evaluation_world, goal_settings, make_env, n_targets
 from ..goals import GoalSpace
 from ..learners import PPOLearner, critic_input_module, make_actor, make_critic, recurrent_primers
 from ..population import MemberDraw, ordered_groups
 from ..samplers import make_sampler
 from ..seeding import stream_seed
-from ..transforms import GoalCoordinator, goal_env
+from ..transforms import GoalCoordinator, goal_env, goal_layer
 from .evaluation import CoordinatedEvaluator
 
 
@@ -63,9 +63,8 @@ def build_collection(cfg: TrainConfig, num_envs: int, worker: int | None = None,
     """
     seed = lambda stream: stream_seed(cfg.seed, stream, worker)  # noqa: E731
     e = cfg.env
-    base = LandmarksEnv(layout or e.layout, num_envs=num_envs, n_agents=e.n_agents, max_steps=e.max_steps,
-                        device=cfg.device, seed=seed("spawn"))
-    goal_space = strategy.goal_space if strategy is not None else GoalSpace(base.n_landmarks, beta=cfg.beta,
+    base = make_env(e, num_envs, cfg.device, seed("spawn"), layout)
+    goal_space = strategy.goal_space if strategy is not None else GoalSpace(n_targets(e), beta=cfg.beta,
                                                                              goal_set=e.goal_set)
     if strategy is None:
         strategy = build_strategy(cfg, goal_space)
@@ -74,8 +73,8 @@ def build_collection(cfg: TrainConfig, num_envs: int, worker: int | None = None,
                                **cfg.sampler.kwargs())
     draw = MemberDraw(cfg.population, e.n_agents) if cfg.population is not None else None
     coordinator = GoalCoordinator(strategy, sampler, num_envs, seed=seed("coordinator"), draw=draw)
-    env = goal_env(base, coordinator)
-    env.transform[1]._rng.manual_seed(seed("goals"))
+    env = goal_env(base, coordinator, **goal_settings(e))
+    goal_layer(env)[1]._rng.manual_seed(seed("goals"))
     m, recurrent = cfg.model, cfg.model.name == "gru"
     if recurrent:  # hidden states travel with the data, zeroed at every reset
         env.append_transform(InitTracker())
@@ -109,7 +108,7 @@ def build(cfg: TrainConfig, num_envs: int | None = None) -> Components:
     if cfg.population is not None:  # a fixed sample of groups, from the evaluation's stream (not torch's generator)
         groups = ordered_groups(cfg.population, e.n_agents, cfg.eval_groups,
                                 torch.Generator().manual_seed(seed("evaluation")))
-    evaluator = CoordinatedEvaluator(e.layout, e.n_agents, col.coordinator.goal_space, cfg.eval_episodes,
+    evaluator = CoordinatedEvaluator(evaluation_world(e, cfg.device), e.n_agents, col.coordinator.goal_space, cfg.eval_episodes,
                                      e.max_steps, col.coordinator.observe_other_goals, seed=seed("evaluation"),
                                      device=cfg.device, recurrent_hidden=m.hidden if m.name == "gru" else 0,
                                      groups=groups, n_members=cfg.population)
@@ -118,16 +117,26 @@ def build(cfg: TrainConfig, num_envs: int | None = None) -> Components:
                       col.coordinator.goal_space, col.policy, ppo_generator)
 
 
+def spawn_generator(env):
+    """The base env's own spawn generator (``LandmarksEnv``'s ``_rng``), or ``None`` (a factory env's randomness
+    is its own: VMAS draws from torch's generator, which the run's state holds)."""
+    rng = getattr(env.base_env, "_rng", None)
+    return rng if isinstance(rng, torch.Generator) else None
+
+
 def rng_state(c: Components) -> dict:
-    return {"torch": torch.get_rng_state(), "env": c.env.base_env._rng.get_state(),
-            "ppo": c.ppo_generator.get_state(), "conditioning": c.env.transform[1]._rng.get_state()}
+    spawn = spawn_generator(c.env)
+    return {"torch": torch.get_rng_state(), "env": None if spawn is None else spawn.get_state(),
+            "ppo": c.ppo_generator.get_state(), "conditioning": goal_layer(c.env)[1]._rng.get_state()}
 
 
 def set_rng_state(c: Components, state: dict) -> None:
     torch.set_rng_state(state["torch"])
-    c.env.base_env._rng.set_state(state["env"])
+    spawn = spawn_generator(c.env)
+    if spawn is not None and state["env"] is not None:
+        spawn.set_state(state["env"])
     c.ppo_generator.set_state(state["ppo"])
-    c.env.transform[1]._rng.set_state(state["conditioning"])
+    goal_layer(c.env)[1]._rng.set_state(state["conditioning"])
 
 
 def restore(c: Components, state: dict, lr: float) -> None:
@@ -174,4 +183,4 @@ def load_run(run_dir: str | Path, num_envs: int | None = 1) -> Components:
     return c
 
 
-__all__ = ["Collection", "Components", "build", "build_collection", "load_policy", "load_run", "restore", "rng_state", "set_rng_state"]
+__all__ = ["Collection", "Components", "build", "build_collection", "load_policy", "load_run", "restore", "rng_state", "set_rng_state", "spawn_generator"]

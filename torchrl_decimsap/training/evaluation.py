@@ -31,11 +31,13 @@ from torchrl.envs import ExplorationType, InitTracker, TransformedEnv, set_explo
 from torchrl.envs.utils import step_mdp
 
 from .. import keys
+from ..env_factory import FACTORY_SEED_BITS, FactoryWorld
 from ..envs import LandmarksEnv
 from ..goals import GoalSpace
 from ..learners.recurrent import recurrent_primers
 from ..population import group_name
 from ..transforms import FixedMembers, GoalConditioning
+from ..transforms.null_action import env_attribute
 
 
 def goal_landmark(touches: torch.Tensor, goal_hot: torch.Tensor) -> torch.Tensor:
@@ -46,11 +48,11 @@ def goal_landmark(touches: torch.Tensor, goal_hot: torch.Tensor) -> torch.Tensor
 
 
 def play_episodes(env, policy, max_steps: int, goal_hot: torch.Tensor,
-                  per_agent: bool = False) -> tuple[torch.Tensor, ...]:
+                  per_agent: bool = False, achievement_key=keys.TOUCHES) -> tuple[torch.Tensor, ...]:
     """One fresh, complete episode in every world of ``env`` (no reset after it ends); per world ``[B]``: the group
     reward (``per_agent``: each agent's own, ``[B, N]``), success (every agent achieved its goal), the length, and
     ``[B, N]`` the goal landmark each agent stood on when it succeeded (-1: none; ``goal_hot [B, 1 or N, L]``: the
-    goals' landmarks)."""
+    goals' landmarks; ``achievement_key``: where the env reports which agent is on which target)."""
     B, N = env.batch_size[0], env.observation_spec[keys.AGENTS].shape[-1]
     finished = torch.zeros(B, dtype=torch.bool)
     agent_reward, length = torch.zeros(B, N), torch.zeros(B)
@@ -62,7 +64,7 @@ def play_episodes(env, policy, max_steps: int, goal_hot: torch.Tensor,
         nxt = td.get("next")
         reward = nxt.get(keys.REWARD).squeeze(-1).cpu()
         hit = (reward > 0) & (landmark < 0) & ~finished.unsqueeze(-1)
-        landmark = torch.where(hit, goal_landmark(nxt.get(keys.TOUCHES).cpu(), goal_hot), landmark)
+        landmark = torch.where(hit, goal_landmark(nxt.get(achievement_key).cpu(), goal_hot), landmark)
         done = nxt.get(keys.DONE).squeeze(-1).cpu() & ~finished
         agent_reward = torch.where(done.unsqueeze(-1), nxt.get(keys.EPISODE_REWARD).squeeze(-1).cpu(), agent_reward)
         success = torch.where(done, nxt.get(keys.AGENT_TERMINATED).squeeze(-1).cpu().all(-1), success)
@@ -102,15 +104,21 @@ class GoalEvaluator:
             self.world_group = torch.arange(K).repeat_interleave(episodes).repeat(G)
         else:  # the groups in turn over all the worlds, so that every group gets its share of the goals' worlds
             self.world_group = torch.arange(G * episodes) % K
-        base = LandmarksEnv(layout, num_envs=G * W, n_agents=n_agents, max_steps=max_steps, device=device, seed=seed)
+        if isinstance(layout, FactoryWorld):  # a user's env (env._target_), with training's goal-layer settings
+            base, settings = layout.make(G * W, seed), layout.settings
+            self.achievement_key, self.max_steps = layout.achievement_key, max_steps
+        else:
+            base, settings = LandmarksEnv(layout, num_envs=G * W, n_agents=n_agents, max_steps=max_steps,
+                                          device=device, seed=seed), {}
+            self.achievement_key, self.max_steps = keys.TOUCHES, base.max_steps
         self.env = TransformedEnv(base, GoalConditioning(goal_space, goals=goals.clone(),
-                                                         observe_other_goals=observe_other_goals))
+                                                         observe_other_goals=observe_other_goals, **settings),
+                                  auto_unwrap=True)  # TorchRL's default (one stack), said
         if self.groups is not None:  # the population's networks read which member plays each slot
             self.env.append_transform(FixedMembers(self.groups[self.world_group], n_members))
         if recurrent_hidden:  # a recurrent policy's state, zeroed at every (partial) reset
             self.env.append_transform(InitTracker())
             self.env.append_transform(recurrent_primers(G * W, n_agents, recurrent_hidden, names=("actor",)))
-        self.max_steps = base.max_steps
         self.seed = seed
 
     @torch.no_grad()
@@ -121,7 +129,8 @@ class GoalEvaluator:
         mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
         with torch.random.fork_rng(devices=devices), set_exploration_type(mode):
             torch.manual_seed(self.seed)
-            self.env.base_env.set_seed(self.seed)  # the same start states at every evaluation (the goals are fixed)
+            bits = env_attribute(self.env, "seed_bits", FACTORY_SEED_BITS)  # VMAS & co. take 32-bit seeds
+            self.env.base_env.set_seed(self.seed % 2**bits)  # the same start states at every evaluation (fixed goals)
             return self._run(policy, prefix)
 
     def _run(self, policy, prefix: str) -> dict[str, float]:
@@ -137,7 +146,8 @@ class CoordinatedEvaluator(GoalEvaluator):
 
     def _run(self, policy, prefix: str) -> dict[str, float]:
         goal_hot = self.goal_space.multi_hot(self.world_goal).bool().unsqueeze(1)  # [B, 1, L]
-        return self._measures(*play_episodes(self.env, policy, self.max_steps, goal_hot), prefix)
+        return self._measures(*play_episodes(self.env, policy, self.max_steps, goal_hot,
+                                             achievement_key=self.achievement_key), prefix)
 
     def _measures(self, group_reward, success, length, landmark, prefix) -> dict[str, float]:
         gs, N = self.goal_space, self.n_agents

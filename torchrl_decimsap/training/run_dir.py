@@ -54,7 +54,7 @@ def run_state(run_dir: str | Path) -> str:
 
 def config_differences(stored: TrainConfig, new: TrainConfig) -> list[str]:
     """``"key: stored -> new"`` for every key that a resume may not change (see :data:`FREE_KEYS`)."""
-    a, b = flatten(asdict(stored)), flatten(asdict(new))
+    a, b = (flatten({**asdict(c), "eval_authors": c.authors_evaluation}) for c in (stored, new))  # null: its meaning
     out = []
     for key in sorted(set(a) | set(b)):
         if key.split(".")[0] in FREE_KEYS or a.get(key) == b.get(key):

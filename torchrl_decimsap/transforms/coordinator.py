@@ -258,7 +258,7 @@ def goal_env(
     conditioning = GoalConditioning(coordinator.goal_space, observe_other_goals=coordinator.observe_other_goals,
                                     seed=stream(seed, "goals"), group=group, achievement_key=achievement_key,
                                     null_action=null_action, env_reward_key=env_reward_key)
-    stack = TransformedEnv(env, Compose(coordinator, conditioning))
+    stack = TransformedEnv(env, Compose(coordinator, conditioning), auto_unwrap=True)  # TorchRL's default, said
     stack.observation_spec, stack.full_done_spec  # reads the contract now: bad input fails here, before any work
     return stack
 
