@@ -42,6 +42,21 @@ def n_targets(env_cfg) -> int:
     return len(get_layout(env_cfg.layout).landmarks)
 
 
+def config_goal_space(config: dict):
+    """The goal space of a run's stored config (a mapping, e.g. an export's): its targets (``env.n_targets`` of a
+    factory env, else its layout's landmarks), goal set and beta."""
+    from .goals import GoalSpace
+
+    env = config["env"]
+    if env.get("_target_") is not None:
+        targets = int(env["n_targets"])
+    else:
+        from .envs.layouts import get_layout
+
+        targets = get_layout(env["layout"]).n_landmarks
+    return GoalSpace(targets, beta=float(config.get("beta") or 2.0), goal_set=env["goal_set"])
+
+
 def goal_settings(env_cfg) -> dict:
     """The goal layer's keyword arguments (:func:`~torchrl_decimsap.transforms.goal_env`): none for Cooperative
     Landmarks (the contract's defaults), the config's for a factory env."""
@@ -166,4 +181,4 @@ def check_factory(env_cfg, device) -> None:
     _CHECKED.add(key)
 
 
-__all__ = ["FactoryWorld", "check_factory", "evaluation_world", "goal_settings", "is_factory", "load_factory", "make_env", "n_targets"]
+__all__ = ["FactoryWorld", "check_factory", "config_goal_space", "evaluation_world", "goal_settings", "is_factory", "load_factory", "make_env", "n_targets"]

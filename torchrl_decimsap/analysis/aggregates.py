@@ -142,8 +142,6 @@ def snapshot_at(record: dict, index: int) -> int:
 
 
 def _goal_names(run: Run) -> list[str]:
-    from ..envs.layouts import get_layout
-    from ..goals import GoalSpace
+    from ..env_factory import config_goal_space
 
-    env = run.config["env"]
-    return GoalSpace(get_layout(env["layout"]).n_landmarks, goal_set=env["goal_set"]).names
+    return config_goal_space(run.config).names

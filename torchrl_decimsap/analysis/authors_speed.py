@@ -22,12 +22,9 @@ from .runs import FIELDS, Run, _get
 
 
 def _goal_space(run: Run):
-    from ..envs.layouts import get_layout
-    from ..goals import GoalSpace
+    from ..env_factory import config_goal_space
 
-    env = run.config["env"]
-    return GoalSpace(get_layout(env["layout"]).n_landmarks, beta=float(_get(run.config, FIELDS["beta"]) or 2.0),
-                     goal_set=env["goal_set"])
+    return config_goal_space({**run.config, "beta": _get(run.config, FIELDS["beta"])})
 
 
 def authors_if_solved(run: Run) -> dict | None:

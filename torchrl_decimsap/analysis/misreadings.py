@@ -152,12 +152,10 @@ def describe(f: dict) -> str:
 
 
 def run_goal_space(config: dict) -> GoalSpace:
-    """The goal space of a run's config (its layout's landmarks, goal set and beta)."""
-    from ..envs.layouts import get_layout
+    """The goal space of a run's config (its targets, goal set and beta)."""
+    from ..env_factory import config_goal_space
 
-    env = config["env"]
-    return GoalSpace(get_layout(env["layout"]).n_landmarks, beta=float(config.get("beta", 2.0)),
-                     goal_set=env["goal_set"])
+    return config_goal_space(config)
 
 
 def run_misreadings(run) -> tuple[int, int, list[dict], float, float, list[list[str]]] | None:

@@ -39,6 +39,7 @@ import torch
 from torchrl.envs import ExplorationType, TransformedEnv, set_exploration_type
 
 from .. import keys
+from ..env_factory import is_factory
 from ..envs import LandmarksEnv
 from ..goals import GoalSpace
 from ..learners import critic_input_module
@@ -78,6 +79,9 @@ def goal_pair_values(run_dir: str | Path, starts: int = 16, seed: int | None = N
     run_dir = Path(run_dir)
     cfg = load_config(run_dir / "config.yaml")
     e = cfg.env
+    if is_factory(e):
+        raise ValueError(f"goal-pair values place agents in Cooperative Landmarks; {run_dir} trained on a factory env "
+                         f"(env._target_={e._target_!r})")
     if e.n_agents != 2 or cfg.population is not None or cfg.model.name != "mlp":
         raise ValueError(f"goal-pair values need 2 agents, no population and MLP networks; {run_dir} has "
                          f"env.n_agents={e.n_agents}, population={cfg.population}, model={cfg.model.name}")

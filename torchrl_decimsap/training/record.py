@@ -17,6 +17,7 @@ from pathlib import Path
 import torch
 from torchrl.envs import ExplorationType, TransformedEnv, set_exploration_type
 
+from ..env_factory import is_factory
 from ..envs import LandmarksEnv
 from ..envs.render import record_episode
 from ..population import FixedGroup
@@ -31,6 +32,9 @@ def record_run(run_dir: str | Path, path: str | Path = "episode.gif", goal: str 
 
     run_dir = Path(run_dir)
     cfg = load_config(run_dir / "config.yaml")
+    if is_factory(cfg.env):
+        raise ValueError(f"{run_dir} trained on a factory env (env._target_={cfg.env._target_!r}); recording draws "
+                         f"Cooperative Landmarks only (render your env's frames with its own renderer)")
     c = load_run(run_dir)
     e, P = cfg.env, cfg.population
     if members is not None and P is None:

@@ -13,13 +13,16 @@ every step from a key (``targets_key``: ``[*batch, L * D]``, ``[*batch, N, L * D
 to ``[L, D]``), because MPE and VMAS redraw their landmarks at every reset. ``relative=True``: the targets are
 given relative to each agent (MPE's and VMAS's observations hold ``landmark - agent``), so no position is needed.
 
-Example, the paper's goals on VMAS's ``simple_spread`` (observation: position, velocity, then the landmarks
-relative to the agent)::
+Example, the paper's goals on VMAS's ``simple_spread`` with 2 agents (observation: position, velocity, then its 2
+landmarks relative to the agent, then the other agent)::
 
-    env = TransformedEnv(VmasEnv("simple_spread", num_envs=64, n_agents=2, n_landmarks=3),
+    env = TransformedEnv(VmasEnv("simple_spread", num_envs=64, n_agents=2),
                          Compose(StepCounter(100), PositionsToAchievement(targets_key=("agents", "observation"),
-                                 targets_slice=(4, 10), relative=True, radius=0.1)))
+                                 targets_slice=(4, 8), relative=True, radius=0.1)))
     env = goal_env(env, "gcg", null_action=0)
+
+or fixed targets, read against the agent's position (the first two numbers): ``PositionsToAchievement([[-0.5,
+-0.5], [0.5, -0.5], [0.0, 0.5]], radius=0.2)`` (:mod:`torchrl_decimsap.envs.vmas_targets`).
 """
 
 from __future__ import annotations
