@@ -70,17 +70,18 @@ class EnvConfig:
             if self.layout not in LAYOUTS:
                 raise ConfigError(f"{prefix}layout={self.layout!r} is not allowed; allowed: one of "
                                   f"{sorted(LAYOUTS)} (or a factory env: {prefix}_target_=<package.module.function>)")
-            changed = [f"{prefix}{name}" for name, default in (("n_targets", None), ("achievement_key", "agents.touches"),
-                                                                ("null_action", "env"), ("env_reward_key", "env"))
-                       if getattr(self, name) != default] + ([f"{prefix}kwargs"] if self.kwargs else [])
+            defaults = {"n_targets": None, "achievement_key": "agents.touches", "null_action": "env",
+                        "env_reward_key": "env"}
+            changed = [f"{prefix}{name}" for name, default in defaults.items() if getattr(self, name) != default]
+            changed += [f"{prefix}kwargs"] if self.kwargs else []
             if changed:
                 raise ConfigError(f"{', '.join(changed)} apply to a factory env only ({prefix}_target_ is null: "
                                   f"Cooperative Landmarks); set {prefix}_target_ or leave them at their defaults")
             return
-        for name in ("n_targets", "max_steps"):
+        for name, meaning in (("n_targets", "targets L"), ("max_steps", "time limit")):
             if getattr(self, name) is None:
                 raise ConfigError(f"{prefix}{name} is null but {prefix}_target_={self._target_!r} is set; allowed: "
-                                  f"an integer >= 1 (a factory env's {'targets L' if name == 'n_targets' else 'time limit'})")
+                                  f"an integer >= 1 (a factory env's {meaning})")
 
 
 @dataclass
@@ -186,7 +187,8 @@ class TrainConfig:
     eval_deterministic: bool = False
     """Evaluate with the policy's mode instead of sampled actions (both evaluation protocols)."""
     eval_authors: bool | None = None
-    """null (default): on for Cooperative Landmarks, off for a factory env (``env._target_``). Also run the authors' fixed-budget evaluation (``eval_authors_every``; SPEC 6 "The authors' measure",
+    """Also run the authors' fixed-budget evaluation; null (default): on for Cooperative Landmarks, off for a
+    factory env (``env._target_``). The evaluation (``eval_authors_every``; SPEC 6 "The authors' measure",
     :mod:`torchrl_decimsap.training.authors_evaluation`): logs ``eval/reward_normalized_authors`` and
     ``eval/authors_episodes``, the numbers to compare with the paper; ``eval/reward_normalized`` stays primary."""
     eval_authors_every: int = setting(4, ge=1)

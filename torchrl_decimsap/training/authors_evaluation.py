@@ -77,15 +77,15 @@ class AuthorsEvaluator(GoalEvaluator):
 
 def authors_evaluator(cfg: TrainConfig, goal_space: GoalSpace, observe_other_goals: bool,
                       groups: torch.Tensor | None = None) -> AuthorsEvaluator | None:
-    """The run's authors' evaluator (``None`` with ``eval_authors=false``, or by default on a factory env), on the run's layout and goals, seeded
-    by its own stream (``authors_evaluation``), apart from the coordinated evaluation's; ``groups``: with a
-    population, the coordinated evaluation's groups."""
+    """The run's authors' evaluator (``None`` with ``eval_authors=false``, and by default on a factory env), on
+    the run's world and goals, seeded by its own stream (``authors_evaluation``), apart from the coordinated
+    evaluation's; ``groups``: with a population, the coordinated evaluation's groups."""
     if not cfg.authors_evaluation:
         return None
     e, m = cfg.env, cfg.model
     seed = stream_seed(cfg.seed, "authors_evaluation")
-    return AuthorsEvaluator(evaluation_world(e, cfg.device), e.n_agents, goal_space, cfg.eval_episodes, cfg.eval_authors_steps,
-                            max_steps=e.max_steps, observe_other_goals=observe_other_goals, seed=seed,
+    return AuthorsEvaluator(evaluation_world(e, cfg.device), e.n_agents, goal_space, cfg.eval_episodes,
+                            cfg.eval_authors_steps, max_steps=e.max_steps, observe_other_goals=observe_other_goals, seed=seed,
                             device=cfg.device, recurrent_hidden=m.hidden if m.name == "gru" else 0,
                             groups=groups, n_members=cfg.population)
 

@@ -50,8 +50,7 @@ from torchrl.collectors import Collector
 from ..config import TrainConfig
 from ..seeding import stream_seed
 from ..env_factory import is_factory
-from ..transforms import goal_layer
-from .components import Collection, Components, build_collection, spawn_generator
+from .components import Collection, Components, build_collection, set_stack_rng_state, stack_rng_state
 
 WAIT_S = 1.0
 """How often the learner checks that its workers are alive while it waits for a batch."""
@@ -99,8 +98,8 @@ class WorkerCollection:
         self._rng: list = list(worker_rng) if worker_rng is not None and len(worker_rng) == n else [None] * n
         # the strategy and sampler objects as they are now (a plugin too), as a copy: objects with tensors sent as
         # process arguments would share their memory with the learner's
-        pieces = _to_bytes({"strategy": c.coordinator.strategy, "sampler": c.coordinator.sampler,
-                            "layout": None if is_factory(cfg.env) else c.env.base_env.layout})  # a layout registered at run time too
+        layout = None if is_factory(cfg.env) else c.env.base_env.layout  # a layout registered at run time too
+        pieces = _to_bytes({"strategy": c.coordinator.strategy, "sampler": c.coordinator.sampler, "layout": layout})
         try:
             for w in range(n):
                 here, there = ctx.Pipe()
@@ -237,20 +236,15 @@ def _peak_rss_mb() -> float:
 
 
 def worker_rng_state(col: Collection) -> bytes:
-    """One worker's random streams: torch's (its policy's draws), its spawns, goals and coordinator."""
-    spawn = spawn_generator(col.env)
-    return _to_bytes({"torch": torch.get_rng_state(), "env": None if spawn is None else spawn.get_state(),
-                      "conditioning": goal_layer(col.env)[1]._rng.get_state(),
+    """One worker's random streams: torch's (its policy's draws), its env stack's and its coordinator's."""
+    return _to_bytes({"torch": torch.get_rng_state(), **stack_rng_state(col.env),
                       "coordinator": col.coordinator._rng.get_state()})
 
 
 def set_worker_rng_state(col: Collection, data: bytes) -> None:
     state = _from_bytes(data)
     torch.set_rng_state(state["torch"])
-    spawn = spawn_generator(col.env)
-    if spawn is not None and state["env"] is not None:
-        spawn.set_state(state["env"])
-    goal_layer(col.env)[1]._rng.set_state(state["conditioning"])
+    set_stack_rng_state(col.env, state)
     col.coordinator._rng.set_state(state["coordinator"])
 
 

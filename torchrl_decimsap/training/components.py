@@ -108,8 +108,8 @@ def build(cfg: TrainConfig, num_envs: int | None = None) -> Components:
     if cfg.population is not None:  # a fixed sample of groups, from the evaluation's stream (not torch's generator)
         groups = ordered_groups(cfg.population, e.n_agents, cfg.eval_groups,
                                 torch.Generator().manual_seed(seed("evaluation")))
-    evaluator = CoordinatedEvaluator(evaluation_world(e, cfg.device), e.n_agents, col.coordinator.goal_space, cfg.eval_episodes,
-                                     e.max_steps, col.coordinator.observe_other_goals, seed=seed("evaluation"),
+    evaluator = CoordinatedEvaluator(evaluation_world(e, cfg.device), e.n_agents, col.coordinator.goal_space,
+                                     cfg.eval_episodes, e.max_steps, col.coordinator.observe_other_goals, seed=seed("evaluation"),
                                      device=cfg.device, recurrent_hidden=m.hidden if m.name == "gru" else 0,
                                      groups=groups, n_members=cfg.population)
     ppo_generator = torch.Generator().manual_seed(seed("ppo"))
@@ -124,19 +124,27 @@ def spawn_generator(env):
     return rng if isinstance(rng, torch.Generator) else None
 
 
+def stack_rng_state(env) -> dict:
+    """The random streams of a run's env stack: the base env's spawns (``None`` for a factory env) and the goals'."""
+    spawn = spawn_generator(env)
+    return {"env": None if spawn is None else spawn.get_state(), "conditioning": goal_layer(env)[1]._rng.get_state()}
+
+
+def set_stack_rng_state(env, state: dict) -> None:
+    spawn = spawn_generator(env)
+    if spawn is not None and state["env"] is not None:
+        spawn.set_state(state["env"])
+    goal_layer(env)[1]._rng.set_state(state["conditioning"])
+
+
 def rng_state(c: Components) -> dict:
-    spawn = spawn_generator(c.env)
-    return {"torch": torch.get_rng_state(), "env": None if spawn is None else spawn.get_state(),
-            "ppo": c.ppo_generator.get_state(), "conditioning": goal_layer(c.env)[1]._rng.get_state()}
+    return {"torch": torch.get_rng_state(), **stack_rng_state(c.env), "ppo": c.ppo_generator.get_state()}
 
 
 def set_rng_state(c: Components, state: dict) -> None:
     torch.set_rng_state(state["torch"])
-    spawn = spawn_generator(c.env)
-    if spawn is not None and state["env"] is not None:
-        spawn.set_state(state["env"])
+    set_stack_rng_state(c.env, state)
     c.ppo_generator.set_state(state["ppo"])
-    goal_layer(c.env)[1]._rng.set_state(state["conditioning"])
 
 
 def restore(c: Components, state: dict, lr: float) -> None:
@@ -183,4 +191,5 @@ def load_run(run_dir: str | Path, num_envs: int | None = 1) -> Components:
     return c
 
 
-__all__ = ["Collection", "Components", "build", "build_collection", "load_policy", "load_run", "restore", "rng_state", "set_rng_state", "spawn_generator"]
+__all__ = ["Collection", "Components", "build", "build_collection", "load_policy", "load_run", "restore", "rng_state", "set_rng_state",
+           "set_stack_rng_state", "spawn_generator", "stack_rng_state"]
