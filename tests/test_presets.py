@@ -5,10 +5,14 @@ import sys
 
 import pytest
 
-from torchrl_decimsap.hydra_config import compose_config
+from torchrl_decimsap.hydra_config import CONF_DIR, compose_config
 
-PRESETS = ["main_6landmarks", "main_3landmarks", "gcg_schedules", "cooperative_only", "both_goals_ctde", "recurrent",
-           "learning_progress", "beta", "messages", "population"]
+PRESETS = sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml") if p.stem != "default")
+"""Every shipped preset (``default.yaml`` is the empty template)."""
+
+
+def test_the_presets_are_found():
+    assert {"main_6landmarks", "main_3landmarks", "population", "vmas_targets"} <= set(PRESETS)
 
 
 @pytest.mark.parametrize("preset", PRESETS)

@@ -17,7 +17,7 @@ only finished runs count. Three tables, in our measure and in the authors' (SPEC
 - the **gap** of each method to the reference method (default: independent), the difference of their IQMs with
   a 95 % percentile-bootstrap interval (each method's seeds resampled on their own, :func:`gap_interval`), and
   whether the gap is smaller in one study: only where the two studies' gap intervals do not overlap (the
-  project's rule for orderings, README "Results"); otherwise "not separated";
+  project's rule for orderings, docs/RESULTS.md); otherwise "not separated";
 - the **training needed**: per run the env steps of its first evaluation at or above ``threshold`` in our
   measure (:func:`.paper.first_reach`), the median over seeds per method and study, and the ratio of the two
   medians (a seed that never reaches it counts as beyond its run: the median is then a lower bound, marked

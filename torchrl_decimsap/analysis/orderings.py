@@ -1,6 +1,6 @@
 """Which methods' final numbers are ordered, as far as the seeds go: the report's table of pairwise orderings.
 
-The project's rule for claims (README, "Results"): an ordering between two methods is stated only where their
+The project's rule for claims (docs/RESULTS.md): an ordering between two methods is stated only where their
 95 % stratified-bootstrap confidence intervals of the IQM (:mod:`.statistics`, Agarwal et al. 2021) do not
 overlap; otherwise the pair is "not separated at N seeds". :func:`ordering` applies the rule to two rows of
 :func:`.report.method_table`, in our measure (``eval/reward_normalized``), in the authors' (SPEC 6,

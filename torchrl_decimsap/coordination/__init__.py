@@ -3,7 +3,7 @@
 Strategies are plug-ins of :class:`~torchrl_decimsap.transforms.GoalCoordinator`. Each has a typed config
 (:class:`StrategyConfig`, ``coordinator=<name>`` in the app) that builds it. Add one with
 :func:`register_strategy`, or name its config class by import path (``coordinator.strategy=pkg.mod:MyConfig``)
-so that any process can rebuild it; README "Extending" has the recipe.
+so that any process can rebuild it; docs/EXTENDING.md has the recipe.
 """
 
 import importlib

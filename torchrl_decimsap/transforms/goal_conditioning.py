@@ -65,7 +65,7 @@ from .null_action import ENV, NullAction, env_attribute, env_null_action
 
 
 def seed_stack(env: TransformedEnv, seed: int | None = None, static_seed: bool = False) -> int | None:
-    """Seed every random stream of a goal stack from ``seed`` (module docstring "Seeding"; README "Random streams").
+    """Seed every random stream of a goal stack from ``seed`` (module docstring "Seeding"; docs/TRAINING.md "Random streams").
 
     The base env's spawn generator gets ``stream_seed(seed, "spawn")`` and every transform with a ``seed_stream``
     (GoalConditioning: ``"goals"``, GoalCoordinator: ``"coordinator"``) gets ``stream_seed(seed, seed_stream)``

@@ -26,5 +26,5 @@ model:  # 2 hidden layers of 256 (SPEC 5)
   layers: 2
 
 # PPO on 2 x 256 networks is arithmetic-bound and the worker idles 97 % of the time: 2 threads each run 1.7x
-# faster end to end on 2 cores (README Benchmarks, 2026-12-13); the default configs keep 1
+# faster end to end on 2 cores (docs/BENCHMARKS.md, 2026-12-13); the default configs keep 1
 threads: 2

@@ -3,7 +3,7 @@
 defaults:
   - submitit_slurm
 
-timeout_min: 120        # a 40 M-step 6-landmark run takes about 35 min on 2 cores (README "The paper's experiments")
+timeout_min: 120        # a 40 M-step 6-landmark run takes about 35 min on 2 cores (docs/EXPERIMENTS.md)
 cpus_per_task: 2        # the learner and its collection worker (collector.workers=1), one thread each
 mem_gb: 4               # peak 1.0-1.6 GB (learner + worker), 2.0 GB with algorithm=*_paper
 nodes: 1
