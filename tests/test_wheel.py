@@ -71,3 +71,13 @@ def test_training_runs_from_the_wheel_in_an_unrelated_directory(installed, tmp_p
     assert summary["frames"] == 64
     record = json.loads((tmp_path / "run" / "provenance.json").read_text())[0]
     assert record["commit"] is None and record["versions"]["torchrl_decimsap"]  # not from a checkout: no commit
+
+
+def test_the_decimsap_command_from_the_wheel_lists_every_subcommand(installed, tmp_path):
+    from torchrl_decimsap.cli import COMMANDS
+
+    _, target = installed
+    done = subprocess.run([sys.executable, str(target / "bin" / "decimsap"), "--help"], cwd=tmp_path,
+                          env=_env(target), capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert all(name in done.stdout for name in COMMANDS)
