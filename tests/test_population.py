@@ -229,7 +229,7 @@ def test_cross_play_tables_put_each_pairs_episodes_in_its_cell(monkeypatch, coor
     import torchrl_decimsap.training.cross_play as cp
     import torchrl_decimsap.training.evaluation as evaluation
 
-    def scripted(env, policy, max_steps, goal_hot):
+    def scripted(env, policy, max_steps, goal_hot, **kwargs):
         members, conditioning = env.transform[-1].members, env.transform[0]
         best = conditioning.goal_space.reward(torch.as_tensor(conditioning._fixed_goals)).sum(-1)
         B = env.batch_size[0]

@@ -31,6 +31,8 @@ from torchrl.modules import MultiAgentMLP, OneHotCategorical, ProbabilisticActor
 from .. import keys
 from ..agent_index import other_agents_index
 from .action_head import ActionHead, action_head
+from .agent_mlp import AgentMLP
+from .population_mlp import PopulationMLP
 from .recurrent import RecurrentNet
 
 CRITIC_INPUT = (keys.AGENTS, "critic_input")
@@ -42,37 +44,6 @@ SCALE = (keys.AGENTS, "scale")
 DISTRIBUTION_KEYS = {"categorical": (LOGITS,), "onehot": (LOGITS,), "tanh_normal": (LOC, SCALE)}
 """The keys of the action distribution's parameters, per :class:`~.action_head.ActionHead` kind."""
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
-
-
-class AgentMLP(MultiAgentMLP):
-    """TorchRL's ``MultiAgentMLP`` (per-agent weights, not centralized), evaluated without ``torch.vmap``.
-
-    The parameters, their layout and initialisation are ``MultiAgentMLP``'s. Each linear layer runs as one
-    ``bmm`` over the agents followed by the bias, which is what ``vmap`` lowers ``nn.Linear`` to, so
-    outputs and gradients are bitwise those of ``MultiAgentMLP.forward`` (tests/test_learners.py); what goes is
-    vmap's per-call overhead (about 0.3 ms, paid by the policy at every collected step).
-    """
-
-    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
-        if self.share_params or self.centralized:
-            return super().forward(*inputs)
-        x = torch.cat(inputs, -1) if len(inputs) > 1 else inputs[0]
-        self._pre_forward_check(x)
-        lead = x.shape[:-2]
-        h = self.stacked(x.movedim(-2, 0).reshape(self.n_agents, -1, x.shape[-1]))  # [N, batch, features]
-        return h.reshape(self.n_agents, *lead, h.shape[-1]).movedim(0, -2)
-
-    def stacked(self, h: torch.Tensor) -> torch.Tensor:
-        """The layers on ``[N, batch, features]``: network n on block n, one ``bmm`` per linear layer."""
-        for name, layer in self._empty_net.named_children():
-            if isinstance(layer, nn.Linear):
-                h = torch.bmm(h, self.params.get((name, "weight")).mT)
-                bias = self.params.get((name, "bias"), None)
-                if bias is not None:
-                    h = h + bias.unsqueeze(1)
-            else:  # activations: no parameters
-                h = layer(h)
-        return h
 
 
 def _mlp(n_in: int, n_out: int, n_agents: int, hidden: int, layers: int, activation: str, device) -> MultiAgentMLP:
@@ -89,8 +60,6 @@ def _net(in_key, out_key, n_in: int, n_out: int, n_agents: int, hidden: int, lay
     if population is None:
         return TensorDictModule(_mlp(n_in, n_out, n_agents, hidden, layers, activation, device), in_keys=[in_key],
                                 out_keys=[out_key])
-    from .population_mlp import PopulationMLP
-
     net = PopulationMLP(population, n_agent_inputs=n_in, n_agent_outputs=n_out, depth=layers, num_cells=hidden,
                         activation_class=ACTIVATIONS[activation], device=device)
     return TensorDictModule(net, in_keys=[in_key, keys.MEMBER], out_keys=[out_key])

@@ -2,7 +2,7 @@
 (issue 13; DESIGN.md "Members and slots").
 
 :class:`PopulationMLP` holds the weights of all P members stacked, exactly as TorchRL's ``MultiAgentMLP`` holds
-one set per agent (it is :class:`~.models.AgentMLP` built for P "agents": the same parameters, layout and
+one set per agent (it is :class:`~.agent_mlp.AgentMLP` built for P "agents": the same parameters, layout and
 initialisation). Its input is the arena's ``[..., N, F]`` (N slots) and ``("agents", "member")`` ``[..., N]``:
 the rows are sorted by member into a padded ``[P, K, F]`` block (K: the most rows any member has), every layer is
 one ``bmm`` over the members, and the outputs go back to their rows. No Python loop over worlds or members; the
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import torch
 
-from .models import AgentMLP
+from .agent_mlp import AgentMLP
 
 
 def route(member: torch.Tensor, n_members: int) -> tuple[torch.Tensor, torch.Tensor, int]:
