@@ -37,5 +37,6 @@ if compgen -G "docs/results/learning_progress/*.run.json.gz" > /dev/null; then  
 fi
 report learning_progress_share docs/results/learning_progress_share/   # the probe that logs the goals' shares
 report population docs/results/population/ --where total_frames=30000000
+report vmas_targets docs/results/vmas_targets/   # a second world (issue 34): the paper's goals on VMAS
 nice "$py" -m torchrl_decimsap.analysis.compare_studies docs/results/main_6landmarks/ docs/results/main_3landmarks/ \
   --also-second docs/results/beta/ --where beta=2 --out docs/results/main_6_vs_3_landmarks.md
