@@ -4,7 +4,7 @@
     e.g.  python -m torchrl_decimsap.branch runs/gcg_b8_s0 runs/gcg_b8_s0_T120 \\
               coordinator.temperature=0.008333 total_frames=46600000
 
-What a knob does to a trained run, without training it again from the start (RESULTS.md, issue 12 item 4: the
+What a knob does to a trained run, without training it again from the start (docs/RESULTS.md: the
 game's temperature against 1/beta, the policies' learning rate). The source is only read. The new directory gets
 its checkpoint, its metrics up to it, its provenance with one more record (``branched_from``: the source, the
 iteration and env steps, the changed keys, ``reseed``) and the changed ``config.yaml``; training then continues

@@ -1,4 +1,4 @@
-"""Typed configuration of a training run, one dataclass per seam (DESIGN.md "Hydra composes it").
+"""Typed configuration of a training run, one dataclass per seam.
 
 The Hydra app (:mod:`torchrl_decimsap.train`) registers these as structured configs, so a misspelt key fails at
 composition; :func:`validate` checks the values before any work is done or any file is written. Everything is
@@ -179,7 +179,7 @@ class TrainConfig:
     ``eval_episodes`` episodes per goal: all ordered groups of distinct members when there are at most this many,
     else a fixed sample of this many (drawn from the evaluation's seed). Ignored without a population."""
     total_frames: int = setting(15_000_000, ge=1)
-    """About 11 minutes with the default settings on 2 cores (655 s measured 2026-12-13) (the authors' 3-landmark budget was 18 M)."""
+    """About 11 minutes with the default settings on 2 cores (docs/BENCHMARKS.md); the authors' 3-landmark budget was 18 M."""
     eval_every: int = setting(25, ge=1)
     """Run the coordinated evaluation every this many iterations (and after the last)."""
     eval_episodes: int = setting(10, ge=1)

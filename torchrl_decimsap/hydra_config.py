@@ -1,4 +1,4 @@
-"""Hydra side of the typed configuration (DESIGN.md "Hydra composes it").
+"""Hydra side of the typed configuration.
 
 The dataclasses of :mod:`torchrl_decimsap.config` are registered in Hydra's ConfigStore: the root
 :class:`~torchrl_decimsap.config.TrainConfig` as ``base_config`` and each group's dataclass as ``base_<group>``

@@ -1,4 +1,4 @@
-"""TensorDict keys used on the wire (DESIGN.md, "Names on the wire").
+"""TensorDict keys used on the wire.
 
 Every module imports its keys from here; no key string is spelled twice.
 """

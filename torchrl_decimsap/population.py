@@ -1,5 +1,4 @@
-"""Populations: members and slots (paper Algorithm 1, "a population P = [n_1, ..., N]"; DESIGN.md "Members and
-slots").
+"""Populations: members and slots (paper Algorithm 1, "a population P = [n_1, ..., N]").
 
 A *member* is a learner (policy, critic, goal sampler and, for gcg, a matrix); a *slot* is a place in the arena.
 The env and the transforms stay in slots (``env.n_agents`` of them); for every episode of every world the

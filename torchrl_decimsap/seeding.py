@@ -35,8 +35,8 @@ def stream_seed(seed: int, stream: str, worker: int | None = None) -> int:
 
 def make_generator(seed: int | None = None, device=None) -> torch.Generator:
     """A generator on ``device`` (default the CPU) seeded with ``seed``, or, when ``None``, from torch's global
-    generator. The goal layer's generators live on the device of the data they draw for (DESIGN.md "Device
-    follows data"): a CUDA generator draws CUDA tensors without a host round trip.
+    generator. The goal layer's generators live on the device of the data they draw for: a CUDA generator draws
+    CUDA tensors without a host round trip.
 
     Drawing the default from the global generator (rather than calling ``torch.seed()``, which re-seeds it)
     keeps a program that calls ``torch.manual_seed`` reproducible end to end.

@@ -1,5 +1,5 @@
 """Why the Goal-coordination game stays misaligned: each misread goal in a gcg run's matrices, by what the
-misreading pays (issue 12, item 4; the game: SPEC.md section 4, paper section 4.3).
+misreading pays (the game: SPEC.md section 4, paper section 4.3).
 
 A goal ``g`` is *misread* for a (leader, follower) pair when the leader's best message for ``g`` is decoded by
 the follower's best goal for that message as another goal ``g'``

@@ -1,4 +1,4 @@
-"""The report's section on populations (issue 13): per method with a population, the final evaluation of the
+"""The report's section on populations: per method with a population, the final evaluation of the
 worst group beside the mean over groups, the lexicon's sharedness, and the env steps at which each seed first
 reaches training alignment >= 0.9 (mean over 10 consecutive logged training rows) and a fully shared lexicon
 (``gcg/shared_lexicon`` = 1: every member's best message for every goal is the same and every member reads it

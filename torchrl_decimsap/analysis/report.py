@@ -1,6 +1,6 @@
 """Aggregate runs per method and write a markdown report with the paper's figures.
 
-    python -m torchrl_decimsap.analysis.report multirun/2026-12-12/10-00-00 [--out report.md] [--where beta=4]
+    python -m torchrl_decimsap.analysis.report multirun/main_3landmarks [--out report.md] [--where beta=4]
     python -m torchrl_decimsap.analysis.report docs/results/main_6landmarks/      # from a study's exports
 
 Runs are the run directories found under the given folders and the exports (:mod:`.export`, ``*.run.json.gz``)
@@ -30,21 +30,21 @@ from pathlib import Path
 
 import numpy as np
 
-from .authors_speed import authors_speed_lines  # noqa: E402
-from .misreadings import misreading_lines  # noqa: E402
-from .orderings import ordering_lines, over_time_lines  # noqa: E402
-from .per_run import per_run_lines  # noqa: E402
-from .provenance_lines import branches_lines, provenance_line  # noqa: E402
-from .roles_report import role_lines  # noqa: E402
-from .goal_sampling import goal_sampling_lines, practice_over_time_lines  # noqa: E402
-from .population_report import cross_play_lines, lexicon_growth_lines, population_lines  # noqa: E402
-from .aggregates import (FRACTIONS, _goal_names, _mean_last, _nan_stats, at_fraction, coevolution,  # noqa: E402,F401
+from .authors_speed import authors_speed_lines
+from .misreadings import misreading_lines
+from .orderings import ordering_lines, over_time_lines
+from .per_run import per_run_lines
+from .provenance_lines import branches_lines, provenance_line
+from .roles_report import role_lines
+from .goal_sampling import goal_sampling_lines, practice_over_time_lines
+from .population_report import cross_play_lines, lexicon_growth_lines, population_lines
+from .aggregates import (FRACTIONS, _goal_names, _mean_last, _nan_stats, at_fraction, coevolution,  # noqa: F401
                          coevolution_keys, final, snapshot_at, snapshots)
-from .runs import FIELDS, UNFINISHED, Run, _get, by_method, load_runs, parse_where  # noqa: E402,F401
-from .paper import AUTHORS_KEY, first_reach, paper_cell, paper_reference, steps  # noqa: E402
-from .method_plots import AUTHORS_CURVES, CURVES, plot_coevolution, plot_method_curves, plot_specialization  # noqa: E402,F401
-from .plots import plot_matrices  # noqa: E402
-from .statistics import interval_estimates  # noqa: E402
+from .runs import FIELDS, UNFINISHED, Run, _get, by_method, load_runs, parse_where  # noqa: F401
+from .paper import AUTHORS_KEY, first_reach, paper_cell, paper_reference, steps
+from .method_plots import AUTHORS_CURVES, CURVES, plot_coevolution, plot_method_curves, plot_specialization  # noqa: F401
+from .plots import plot_matrices
+from .statistics import interval_estimates
 
 OVER_TIME = FRACTIONS
 

@@ -1,4 +1,4 @@
-"""The report's section on roles (issue 13): in a population, which pairs of members fail a cooperative goal
+"""The report's section on roles: in a population, which pairs of members fail a cooperative goal
 although it is handed to both, and whether the two hold the same fixed role in it (``roles.json``,
 :mod:`..training.roles`: per cooperative goal and ordered pair the success, and per member the share of its
 episodes, with any partner, in which it stood mostly on each of the goal's two landmarks)."""

@@ -1,4 +1,4 @@
-# Root of the Hydra app `python -m torchrl_decimsap.train` (DESIGN.md "Hydra composes it").
+# Root of the Hydra app `python -m torchrl_decimsap.train`.
 # base_config is the TrainConfig schema (torchrl_decimsap/hydra_config.py): a key it lacks fails at composition.
 # Examples: `coordinator=gcg beta=4`, `env=landmarks6 algorithm=mappo_paper seed=3`, `-m seed=0,1,2`.
 defaults:

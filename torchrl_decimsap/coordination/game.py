@@ -25,7 +25,7 @@ lexicon's sharedness says how far one convention has spread through the populati
 Beyond the paper (an option, off by default): ``initial_value`` starts every cell at that value instead of 0.
 Above every reward (e.g. 1 with ``keep_unvisited=True``) it is optimistic: a cell keeps its value until its
 owner plays it, so the softmax tries every message and every reading before it settles (a game that keeps
-exploring, issue 12 item 4). With the authors' decay (``keep_unvisited=False``) it changes nothing: every cell
+exploring). With the authors' decay (``keep_unvisited=False``) it changes nothing: every cell
 moves as ``(1 - alpha) C + alpha * mean``, so a uniform start only adds one constant to every cell, which the
 softmaxes ignore.
 

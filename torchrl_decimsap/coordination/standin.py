@@ -116,7 +116,7 @@ def branch(goal_space: GoalSpace, temperature: float, updates: int = 200, after:
            seed: int = 0) -> dict[str, float]:
     """The game converged at the paper's temperature for ``updates`` updates, then continued ``after`` updates
     from the same matrices at the paper's temperature (control) and at ``temperature``: the mean alignment of the
-    last 5 updates of each (as the branches of trained checkpoints in docs/RESULTS.md, issue 12 item 4)."""
+    last 5 updates of each (as the branches of trained checkpoints in docs/RESULTS.md)."""
     gen = torch.Generator().manual_seed(seed)
     game, sampler = make_strategy("gcg", goal_space, 2), UniformSampler(2, goal_space.n_goals)
     for _ in range(updates):
@@ -156,7 +156,7 @@ SCHEDULE_STUDY = {  # the game's update schedules, and controls that change one 
     "batch, keep unvisited": {"schedule": "batch", "keep_unvisited": True},
 }
 
-EXPLORING_STUDY = {  # beyond the paper: optimistic initial values (issue 12 item 4), against the paper's rule
+EXPLORING_STUDY = {  # beyond the paper: optimistic initial values, against the paper's rule
     "paper: 0, decay": {},
     "0, keep unvisited": {"keep_unvisited": True},
     "optimistic 1, decay": {"initial_value": 1.0},

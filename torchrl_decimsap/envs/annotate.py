@@ -1,4 +1,4 @@
-"""What a person needs to read an episode, drawn over a frame of :func:`~.render.render_world` (issue 13).
+"""What a person needs to read an episode, drawn over a frame of :func:`~.render.render_world`.
 
 - each agent's goal: one ring per landmark of its goal around the agent, in that landmark's colour (a
   cooperative goal of landmarks 0 and 1 on ``landmarks3``: a red and a blue ring);

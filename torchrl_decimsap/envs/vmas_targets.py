@@ -1,4 +1,4 @@
-"""The paper's goals in a second world: fixed targets in a VMAS scenario (issue 34; ``conf/env/vmas_targets.yaml``).
+"""The paper's goals in a second world: fixed targets in a VMAS scenario (``conf/env/vmas_targets.yaml``).
 
 A factory for the app's ``env._target_`` (:mod:`torchrl_decimsap.env_factory`): VMAS's ``simple_spread`` with
 ``n_agents`` disc agents that collide with each other, and ``targets`` fixed points of the plane (not VMAS's own

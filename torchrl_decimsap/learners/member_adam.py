@@ -1,4 +1,4 @@
-"""Adam and gradient clipping per population member (issue 13; :mod:`torchrl_decimsap.population`).
+"""Adam and gradient clipping per population member (:mod:`torchrl_decimsap.population`).
 
 A population's weights are stacked: every parameter is ``[P, ...]``, row p belonging to member p
 (:class:`~.population_mlp.PopulationMLP`). One ``torch.optim.Adam`` over the stacked tensors would be wrong twice:

@@ -1,5 +1,4 @@
-"""A population's networks: one MLP per member, every slot's rows routed to its member's weights in one call
-(issue 13; DESIGN.md "Members and slots").
+"""A population's networks: one MLP per member, every slot's rows routed to its member's weights in one call.
 
 :class:`PopulationMLP` holds the weights of all P members stacked, exactly as TorchRL's ``MultiAgentMLP`` holds
 one set per agent (it is :class:`~.agent_mlp.AgentMLP` built for P "agents": the same parameters, layout and

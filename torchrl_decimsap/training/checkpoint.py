@@ -1,4 +1,4 @@
-"""Checkpoints: everything needed to continue a run to the same budget (DESIGN.md training/checkpoint.py).
+"""Checkpoints: everything needed to continue a run to the same budget.
 
 One file, ``checkpoint.pt``, written atomically (temporary file + rename) so that a run killed mid-write keeps
 its previous checkpoint: the networks and optimiser (the learner's state), the coordinator (game matrices,

@@ -1,4 +1,4 @@
-"""Cross-play of a trained population (issue 13): do the members' policies fit together, and does each pair's own
+"""Cross-play of a trained population: do the members' policies fit together, and does each pair's own
 game pick goals they can reach?
 
 For every ordered pair of distinct members (two slots):

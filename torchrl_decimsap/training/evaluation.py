@@ -11,7 +11,7 @@ goal), the episode length; the normalised reward = mean group reward / mean best
 goals; and the specialization: for each cooperative goal and agent, over the episodes in which the agent
 succeeded, the share that ended at its most frequent landmark, averaged over goals and agents.
 
-With a population (issue 13) the evaluation plays given groups of members (``groups [K, N]``: the member of each
+With a population the evaluation plays given groups of members (``groups [K, N]``: the member of each
 slot; :func:`~torchrl_decimsap.population.ordered_groups` picks them): every group gets its own ``episodes``
 worlds per goal, ``eval/reward_normalized`` is the mean over the groups, and every group's and member's
 normalised reward is reported beside the worst group's (``eval/group/<members>/reward_normalized``,

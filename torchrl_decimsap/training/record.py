@@ -1,4 +1,4 @@
-"""An annotated GIF of a trained run's episode, for any goal and any group of members (issue 13).
+"""An annotated GIF of a trained run's episode, for any goal and any group of members.
 
     python -m torchrl_decimsap.training.record <run_dir> [--goal 110] [--members 0 3] [--seed 0] [--out ep.gif]
 

@@ -1,4 +1,4 @@
-"""Roles in the cooperative goals of a trained population (issue 13), or of a trained pair: which member takes
+"""Roles in the cooperative goals of a trained population, or of a trained pair: which member takes
 which landmark.
 
 A cooperative goal of two landmarks is reached when the two agents stand on them, one on each (SPEC 2). Which

@@ -1,5 +1,4 @@
-"""The achievement contract: what the goal layer reads from a multi-agent env (DESIGN.md "The goal layer meets
-an env through one contract, not a world"; docs/YOUR_ENV.md).
+"""The achievement contract: what the goal layer reads from a multi-agent env (docs/YOUR_ENV.md).
 
 The goal stack (:class:`~.coordinator.GoalCoordinator`, :class:`~.goal_conditioning.GoalConditioning`) needs
 from the env only:

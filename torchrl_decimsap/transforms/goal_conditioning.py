@@ -1,6 +1,6 @@
 """``GoalConditioning``: goals, goal-conditioned rewards and per-agent episode ends as a TorchRL transform.
 
-SPEC.md sections 2 ("Episodes") and 3; DESIGN.md "Goals live in transforms". Put it on top of a
+SPEC.md sections 2 ("Episodes") and 3. Put it on top of a
 :class:`~torchrl_decimsap.envs.LandmarksEnv` (after a goal coordinator, when there is one)::
 
     env = TransformedEnv(LandmarksEnv("landmarks3", num_envs=64), GoalConditioning(beta=2))

@@ -1,4 +1,4 @@
-"""``FixedMembers``: which population members play the slots of each world, fixed per world (issue 13).
+"""``FixedMembers``: which population members play the slots of each world, fixed per world.
 
 The evaluations (:mod:`torchrl_decimsap.training.evaluation`) and recorded episodes of a population run play given
 groups of members, not drawn ones: this transform writes ``("agents", "member")`` ``[B, N]`` from a fixed

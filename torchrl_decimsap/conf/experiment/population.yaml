@@ -1,5 +1,5 @@
 # @package _global_
-# Populations (issue 13; paper Algorithm 1 with a population): gcg on 3 landmarks, beta 2, populations of 2, 4
+# Populations (paper Algorithm 1 with a population): gcg on 3 landmarks, beta 2, populations of 2, 4
 # and 8 members (a pair drawn per episode of every world), 3 seeds. Beside it, centralized and independent at
 # P = 4: python -m torchrl_decimsap.train -m experiment=population coordinator=centralized,independent population=4 \
 #   hydra.sweep.dir=multirun/population_baselines
