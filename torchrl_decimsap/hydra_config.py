@@ -50,8 +50,9 @@ GROUP_SCHEMAS: dict[str, type] = {
 }
 """Config group -> the dataclass that types it (stored as ``<group>/base_<group>``). The ``coordinator`` group
 holds one dataclass per strategy instead (``coordinator/base_<name>``, from ``STRATEGY_CONFIGS``)."""
-BUILT_IN = ("independent", "aligned", "centralized", "both_goals", "gcg")
-"""Strategies with a yaml of their own in ``conf/coordinator/``."""
+def built_in_strategies() -> set[str]:
+    """Strategies with a yaml of their own in ``conf/coordinator/``."""
+    return {p.stem for p in (CONF_DIR / "coordinator").glob("*.yaml")}
 
 
 def local_jobs(workers: int, threads: int, cores: int | None = None) -> int:
@@ -71,8 +72,8 @@ if not OmegaConf.has_resolver("decimsap_local_jobs"):
 
 
 def register_configs() -> None:
-    """Store the schemas in Hydra's ConfigStore (idempotent; done on import of this module and by
-    :func:`~torchrl_decimsap.coordination.register_strategy`).
+    """Store the schemas in Hydra's ConfigStore, the registered strategies' configs included (idempotent; done on
+    import of this module, by :func:`compose_config` and by the app before it composes).
 
     The root's ``coordinator`` node holds the base :class:`StrategyConfig`, so that the chosen strategy's
     config (a subclass) merges onto it and a key of another strategy fails at composition.
@@ -81,9 +82,10 @@ def register_configs() -> None:
     cs.store(name="base_config", node=TrainConfig(coordinator=StrategyConfig()))
     for group, schema in GROUP_SCHEMAS.items():
         cs.store(group=group, name=f"base_{group}", node=schema)
+    built_in = built_in_strategies()
     for name, schema in STRATEGY_CONFIGS.items():
         cs.store(group="coordinator", name=f"base_{name}", node=schema)
-        if name not in BUILT_IN:  # a registered strategy without a yaml: coordinator=<name> picks its defaults
+        if name not in built_in:  # a registered strategy without a yaml: coordinator=<name> picks its defaults
             cs.store(group="coordinator", name=name, node=schema)
 
 
@@ -145,6 +147,7 @@ def compose_config(
     outer = global_hydra.hydra if global_hydra.is_initialized() else None
     if outer is not None:
         global_hydra.clear()
+    register_configs()  # strategies registered since the last composition
     try:
         conf = str(Path(config_dir or CONF_DIR).resolve())
         with initialize_config_dir(config_dir=conf, version_base="1.3", job_name="compose_config"):

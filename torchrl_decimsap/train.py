@@ -15,11 +15,11 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from .hydra_config import CONF_DIR, to_train_config  # registers the schemas in the ConfigStore
+from .hydra_config import CONF_DIR, register_configs, to_train_config
 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")  # the package's own folder
-def main(cfg: DictConfig):
+def _main(cfg: DictConfig):
     train_cfg = to_train_config(cfg)
     train_cfg.run_dir = HydraConfig.get().runtime.output_dir
 
@@ -32,6 +32,13 @@ def main(cfg: DictConfig):
     if isinstance(result, dict) and result.get("summary") is not None:
         print(result["summary"])
     return result
+
+
+def main():
+    """The app: the strategies registered so far (a user's entry script may register its own before calling this)
+    join Hydra's config store, then Hydra composes the command line and runs :func:`_main`."""
+    register_configs()
+    return _main()
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .runs import Run
+from .run import Run
 
 SMOOTH = 10
 """Iterations in the trailing mean of the co-evolution curves."""

@@ -26,6 +26,7 @@ from pathlib import Path
 import torch
 
 from ..training.run_dir import CHECKPOINT
+from .aggregates import _goal_names, _mean_last
 
 SAMPLER = "sampler."
 """The prefix of the sampler's buffers in the coordinator's state dict."""
@@ -93,7 +94,6 @@ def goal_sampling_lines(runs: list) -> list[str]:
     episodes over the run, the individual goals' share together (uniform: their number over the goals), at
     the end each goal's sampling probability and learning progress (means over the run's agents), and the
     alignment those probabilities give by themselves (:func:`sampled_alignment`) beside the measured one."""
-    from .aggregates import _goal_names, _mean_last
 
     rows = [r for r in runs if getattr(r, "sampler", None)]
     if not rows:
@@ -134,7 +134,6 @@ def individual_share_by_part(run, parts: int = FIFTHS) -> list[float] | None:
     """The individual goals' share of the finished training episodes' goals in each of ``parts`` equal parts of
     the run's training rows (the mean of ``train/goal/<bits>/share`` summed over individual goals, rows without
     an episode left out); None for a run that does not log the share or has no individual goal."""
-    from .aggregates import _goal_names
 
     names = _goal_names(run)
     individual = [names[i] for i in _kinds(names)[0]]
@@ -150,7 +149,6 @@ def practice_over_time_lines(runs: list) -> list[str]:
     """The report's table "Goals practised over training": per run that logs ``train/goal/<bits>/share``, the
     individual goals' share of the training episodes in each fifth of its training (a curriculum from individual
     to cooperative goals, the paper's question, would show a share falling from above the uniform value)."""
-    from .aggregates import _goal_names
 
     rows = [(r, individual_share_by_part(r)) for r in runs]
     rows = [(r, parts) for r, parts in rows if parts]

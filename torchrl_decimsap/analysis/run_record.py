@@ -40,7 +40,7 @@ from pathlib import Path
 import torch
 
 from .aggregates import SMOOTH, aggregates, coevolution, coevolution_keys, snapshots
-from .runs import Run
+from .run import Run
 
 FORMAT = "torchrl_decimsap/run-export"
 VERSION = 1

@@ -43,7 +43,8 @@ STRATEGY_CONFIGS: dict[str, type[StrategyConfig]] = {
 
 def register_strategy(name: str, cls: type[CoordinationStrategy], config: type[StrategyConfig] | None = None) -> None:
     """Make a strategy available by name to :meth:`GoalCoordinator.make` (and, with its ``config`` class, to the
-    configs: ``coordinator=<name>`` once :func:`torchrl_decimsap.hydra_config.register_configs` runs)."""
+    configs: ``coordinator=<name>`` from the next composition on; the Hydra layer reads this registry when it
+    composes, this layer never calls it)."""
     if not (isinstance(cls, type) and issubclass(cls, CoordinationStrategy)):
         raise TypeError(f"a strategy must subclass CoordinationStrategy, got {cls!r}")
     if config is not None and not (isinstance(config, type) and issubclass(config, StrategyConfig)):
@@ -51,9 +52,6 @@ def register_strategy(name: str, cls: type[CoordinationStrategy], config: type[S
     STRATEGIES[name] = cls
     if config is not None:
         STRATEGY_CONFIGS[name] = config
-        from ..hydra_config import register_configs
-
-        register_configs()
 
 
 def strategy_config_class(name: str) -> type[StrategyConfig]:
