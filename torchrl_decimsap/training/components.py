@@ -92,12 +92,14 @@ def build_collection(cfg: TrainConfig, num_envs: int, worker: int | None = None,
     return Collection(env, coordinator, actor, critic, policy)
 
 
-def build(cfg: TrainConfig, num_envs: int | None = None) -> Components:
+def build(cfg: TrainConfig, num_envs: int | None = None, validated: bool = False) -> Components:
     """Every piece of a run from its config; raises before any file is written when something is wrong.
 
-    ``num_envs`` replaces ``env.num_envs`` (e.g. 1 to load a trained policy cheaply).
+    ``num_envs`` replaces ``env.num_envs`` (e.g. 1 to load a trained policy cheaply); ``validated``: the caller
+    has just run :func:`~torchrl_decimsap.config.validate` on ``cfg`` (else it runs here).
     """
-    validate(cfg)
+    if not validated:
+        validate(cfg)
     seed = lambda stream: stream_seed(cfg.seed, stream)  # noqa: E731
     torch.manual_seed(seed("init"))
     e, m = cfg.env, cfg.model
@@ -160,13 +162,13 @@ def restore(c: Components, state: dict, lr: float) -> None:
     set_rng_state(c, state["rng"])
 
 
-def load_policy(run_dir: str | Path, deterministic: bool | None = None):
+def load_policy(run_dir: str | Path):
     """A trained run's policy in one call: the actor of ``run_dir``'s last checkpoint, in eval mode.
 
     It reads ``("agents", "observation")`` (the goal-conditioned observation of the run's env stack) and writes
     ``("agents", "action")``; use it with :class:`~torchrl_decimsap.training.CoordinatedEvaluator`,
-    :func:`~torchrl_decimsap.envs.render.record_episode` or an env from :func:`load_run`. ``deterministic``
-    is accepted for symmetry with the evaluator and ignored here (set the exploration type when calling).
+    :func:`~torchrl_decimsap.envs.render.record_episode` or an env from :func:`load_run`. Its actions are
+    sampled; for the mode, call it under ``torchrl.envs.set_exploration_type(ExplorationType.DETERMINISTIC)``.
     """
     return load_run(run_dir).actor.eval()
 

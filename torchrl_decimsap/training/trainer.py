@@ -77,10 +77,10 @@ def train(cfg: TrainConfig) -> dict:
     validate(cfg)
     run_dir = resolve_run_dir(cfg)
     todo = plan(cfg, run_dir)
-    c = build(cfg)
-    if todo.kind == "complete":
+    if todo.kind == "complete":  # nothing to build
         summary = json.loads((run_dir / SUMMARY).read_text())
         return {"run_dir": str(run_dir), "final": summary["final"], "summary": f"already complete: {run_dir}"}
+    c = build(cfg, validated=True)
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     if todo.kind == "overwrite":
