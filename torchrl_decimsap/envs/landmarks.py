@@ -134,6 +134,11 @@ class LandmarksEnv(EnvBase):
             shape=(B,), device=self.device,
         )
 
+    @property
+    def generator(self) -> torch.Generator:
+        """The spawns' random stream (``set_seed`` restarts it); a run's checkpoint and workers save it."""
+        return self._rng
+
     def _set_seed(self, seed: int | None) -> None:
         self._rng.manual_seed(int(torch.randint(0, 2**62, ())) if seed is None else int(seed))
 

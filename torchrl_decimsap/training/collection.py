@@ -238,14 +238,14 @@ def _peak_rss_mb() -> float:
 def worker_rng_state(col: Collection) -> bytes:
     """One worker's random streams: torch's (its policy's draws), its env stack's and its coordinator's."""
     return _to_bytes({"torch": torch.get_rng_state(), **stack_rng_state(col.env),
-                      "coordinator": col.coordinator._rng.get_state()})
+                      "coordinator": col.coordinator.generator.get_state()})
 
 
 def set_worker_rng_state(col: Collection, data: bytes) -> None:
     state = _from_bytes(data)
     torch.set_rng_state(state["torch"])
     set_stack_rng_state(col.env, state)
-    col.coordinator._rng.set_state(state["coordinator"])
+    col.coordinator.generator.set_state(state["coordinator"])
 
 
 def _work(conn, cfg: TrainConfig, w: int, n: int, pieces: bytes, rng: bytes | None) -> None:

@@ -74,7 +74,7 @@ def build_collection(cfg: TrainConfig, num_envs: int, worker: int | None = None,
     draw = MemberDraw(cfg.population, e.n_agents) if cfg.population is not None else None
     coordinator = GoalCoordinator(strategy, sampler, num_envs, seed=seed("coordinator"), draw=draw)
     env = goal_env(base, coordinator, **goal_settings(e))
-    goal_layer(env)[1]._rng.manual_seed(seed("goals"))
+    goal_layer(env)[1].generator.manual_seed(seed("goals"))
     m, recurrent = cfg.model, cfg.model.name == "gru"
     if recurrent:  # hidden states travel with the data, zeroed at every reset
         env.append_transform(InitTracker())
@@ -120,23 +120,23 @@ def build(cfg: TrainConfig, num_envs: int | None = None, validated: bool = False
 
 
 def spawn_generator(env):
-    """The base env's own spawn generator (``LandmarksEnv``'s ``_rng``), or ``None`` (a factory env's randomness
+    """The base env's own spawn generator (``LandmarksEnv.generator``), or ``None`` (a factory env's randomness
     is its own: VMAS draws from torch's generator, which the run's state holds)."""
-    rng = getattr(env.base_env, "_rng", None)
+    rng = getattr(env.base_env, "generator", None)
     return rng if isinstance(rng, torch.Generator) else None
 
 
 def stack_rng_state(env) -> dict:
     """The random streams of a run's env stack: the base env's spawns (``None`` for a factory env) and the goals'."""
     spawn = spawn_generator(env)
-    return {"env": None if spawn is None else spawn.get_state(), "conditioning": goal_layer(env)[1]._rng.get_state()}
+    return {"env": None if spawn is None else spawn.get_state(), "conditioning": goal_layer(env)[1].generator.get_state()}
 
 
 def set_stack_rng_state(env, state: dict) -> None:
     spawn = spawn_generator(env)
     if spawn is not None and state["env"] is not None:
         spawn.set_state(state["env"])
-    goal_layer(env)[1]._rng.set_state(state["conditioning"])
+    goal_layer(env)[1].generator.set_state(state["conditioning"])
 
 
 def rng_state(c: Components) -> dict:

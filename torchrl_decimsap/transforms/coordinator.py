@@ -110,6 +110,11 @@ class GoalCoordinator(Transform):
         return cls(make_strategy(strategy, goal_space, n_agents, **strategy_kwargs), sampler_obj, num_envs, seed,
                    draw, group)
 
+    @property
+    def generator(self) -> torch.Generator:
+        """The coordinator's random stream (goal draws, the game's messages); a run's checkpoint and workers save it."""
+        return self._rng
+
     def set_seed(self, seed: int) -> None:
         """Restart the coordinator's generator (leaders, messages, the samplers' draws) from ``seed``."""
         self._rng.manual_seed(int(seed))

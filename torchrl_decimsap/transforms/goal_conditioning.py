@@ -159,6 +159,11 @@ class GoalConditioning(Transform):
         if isinstance(env, TransformedEnv):
             env.__dict__["set_seed"] = _StackSeed(env)
 
+    @property
+    def generator(self) -> torch.Generator:
+        """The goal draws' random stream (used when this transform owns the goals); a run saves and restores it."""
+        return self._rng
+
     def set_seed(self, seed: int) -> None:
         """Restart the goal generator (the uniform draws when this transform owns the goals) from ``seed``."""
         self._rng.manual_seed(int(seed))
