@@ -1,7 +1,7 @@
 """The goal layer on envs this project did not write (issue 34): a batched VMAS scenario (discrete and continuous
 actions), an unbatched PettingZoo parallel env through TorchRL's ``PettingZooWrapper``, and a nested
 ``ParallelEnv`` of Cooperative Landmarks (batch ``[W, B]``); Cooperative Landmarks itself is the golden test's
-(tests/test_population.py).
+(tests/test_golden.py).
 
 Each kind runs ``check_env_specs``, a rollout, ``coordinator.update`` on the batch (the game's matrices move), two
 iterations of the package's PPO learner and of TorchRL's own ``ClipPPOLoss`` (the parameters move), and a scripted

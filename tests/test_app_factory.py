@@ -2,7 +2,7 @@
 max_steps, **kwargs)``, called for the learner's stack, once per collection worker with its share of the worlds and
 once per evaluator; the README's command trains, evaluates, logs and resumes the shipped VMAS example; bad input
 fails at composition, before any run directory exists, naming what is wrong; a config without ``_target_`` is
-Cooperative Landmarks as before (the golden test's, tests/test_population.py)."""
+Cooperative Landmarks as before (the golden test's, tests/test_golden.py)."""
 
 import json
 import os
