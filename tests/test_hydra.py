@@ -208,3 +208,30 @@ def test_local_sweeps_run_as_many_jobs_as_the_cores_hold(workers, threads, cores
         cfg = compose("config", overrides=["hydra/launcher=local", f"collector.workers={workers}",
                                            f"threads={threads}"], return_hydra_config=True)
     assert cfg.hydra.launcher.n_jobs == local_jobs(workers, threads)  # the launcher's value, on this machine
+
+
+def test_reading_a_runs_config_does_not_import_hydra(tmp_path):
+    """A run's config.yaml goes back to a TrainConfig with OmegaConf alone (resume, load_run, the analysis); Hydra
+    is only for composing the command line."""
+    import subprocess
+    import sys
+
+    from omegaconf import OmegaConf
+
+    from torchrl_decimsap.config import TrainConfig
+    from torchrl_decimsap.coordination import AlignedConfig
+
+    (tmp_path / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.structured(
+        TrainConfig(beta=4.0, coordinator=AlignedConfig(p=0.25)))))
+    code = ("import sys\n"
+            "class Block:\n"
+            "    def find_spec(self, name, path=None, target=None):\n"
+            "        if name == 'hydra' or name.startswith('hydra.'):\n"
+            "            raise ImportError('hydra is blocked')\n"
+            "sys.meta_path.insert(0, Block())\n"
+            "from torchrl_decimsap.config_files import load_config\n"
+            f"cfg = load_config({str(tmp_path)!r})\n"
+            "print(cfg.beta, cfg.coordinator.strategy, cfg.coordinator.p, 'hydra' in sys.modules)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["4.0", "aligned", "0.25", "False"]

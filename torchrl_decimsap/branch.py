@@ -34,7 +34,7 @@ import torch
 from omegaconf import OmegaConf
 
 from .config import ConfigError, TrainConfig
-from .hydra_config import load_config, to_train_config, typed
+from .config_files import load_config, to_train_config, typed
 from .training.checkpoint import load_checkpoint, save_checkpoint
 from .training.collection import _from_bytes, _to_bytes
 from .training.components import build, restore

@@ -51,7 +51,7 @@ from omegaconf import OmegaConf
 
 from .analysis.export import ARCHIVES, SUFFIX, ExportRefused, _identity, export_runs, read_record
 from .analysis.runs import load_run_dir
-from .hydra_config import to_train_config, typed
+from .config_files import to_train_config, typed
 from .training import job_lock
 from .training.run_dir import RunRefused, config_differences, plan, run_state
 

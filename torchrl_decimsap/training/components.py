@@ -176,7 +176,7 @@ def load_policy(run_dir: str | Path):
 def load_run(run_dir: str | Path, num_envs: int | None = 1) -> Components:
     """A run's pieces (config from ``config.yaml``, networks, optimiser and coordinator from its last checkpoint),
     with ``num_envs`` worlds in its env (``None``: the run's own number)."""
-    from ..hydra_config import load_config
+    from ..config_files import load_config
     from .checkpoint import load_checkpoint
 
     run_dir = Path(run_dir)

@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> None:
     from .components import load_run
 
     c = load_run(args.run_dir)
-    from ..hydra_config import load_config
+    from ..config_files import load_config
 
     cfg = load_config(args.run_dir / "config.yaml")
     table = cross_play(cfg, c, args.episodes)

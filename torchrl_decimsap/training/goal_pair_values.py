@@ -73,7 +73,7 @@ def pair_categories(goal_space: GoalSpace) -> list[list[str]]:
 @torch.no_grad()
 def goal_pair_values(run_dir: str | Path, starts: int = 16, seed: int | None = None) -> dict:
     """The tables of the module's docstring for the run in ``run_dir`` (its last checkpoint), as lists."""
-    from ..hydra_config import load_config
+    from ..config_files import load_config
     from .components import load_run
 
     run_dir = Path(run_dir)

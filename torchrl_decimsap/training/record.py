@@ -28,7 +28,7 @@ from .components import load_run
 def record_run(run_dir: str | Path, path: str | Path = "episode.gif", goal: str | None = None,
                members: list[int] | None = None, seed: int = 0, deterministic: bool = False, size: int = 400) -> Path:
     """Play one episode of the run's last checkpoint into an annotated GIF at ``path``; returns the path."""
-    from ..hydra_config import load_config
+    from ..config_files import load_config
 
     run_dir = Path(run_dir)
     cfg = load_config(run_dir / "config.yaml")

@@ -156,7 +156,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.episodes is not None and args.episodes < 1:
         parser.error(f"--episodes {args.episodes} is not allowed; allowed: an integer >= 1")
     from ..analysis.roles_report import failing_pairs, fixed_role_cells
-    from ..hydra_config import load_config
+    from ..config_files import load_config
     from .components import load_run
 
     cfg = load_config(args.run_dir / "config.yaml")

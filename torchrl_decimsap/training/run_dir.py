@@ -66,7 +66,7 @@ def config_differences(stored: TrainConfig, new: TrainConfig) -> list[str]:
 
 
 def stored_config(run_dir: Path) -> TrainConfig:
-    from ..hydra_config import load_config
+    from ..config_files import load_config
 
     path = Path(run_dir) / CONFIG
     if not path.exists():

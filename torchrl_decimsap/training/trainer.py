@@ -113,7 +113,7 @@ def train(cfg: TrainConfig) -> dict:
 
 def _with_budget(run_dir: Path, cfg: TrainConfig) -> TrainConfig:
     """The stored config with the new budget (what a resume may change in what is learned)."""
-    from ..hydra_config import load_config
+    from ..config_files import load_config
 
     stored = load_config(run_dir / CONFIG)
     stored.total_frames = cfg.total_frames
