@@ -51,7 +51,6 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDictBase
-from torchrl._utils import seed_generator
 from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.transforms import Transform
@@ -59,41 +58,10 @@ from torchrl.envs.transforms import Transform
 from .. import keys
 from ..goal_episodes import GoalEpisodes
 from ..goals import GoalSpace
-from ..seeding import make_generator, stream_seed
+from ..seeding import make_generator
 from .contract import GoalContract
 from .null_action import ENV, NullAction, env_attribute, env_null_action
-
-
-def seed_stack(env: TransformedEnv, seed: int | None = None, static_seed: bool = False) -> int | None:
-    """Seed every random stream of a goal stack from ``seed`` (module docstring "Seeding"; docs/TRAINING.md "Random streams").
-
-    The base env's spawn generator gets ``stream_seed(seed, "spawn")`` and every transform with a ``seed_stream``
-    (GoalConditioning: ``"goals"``, GoalCoordinator: ``"coordinator"``) gets ``stream_seed(seed, seed_stream)``
-    through its ``set_seed``: the streams a training run derives from its root seed. ``seed=None`` draws the root
-    from torch's global generator. Returns what ``EnvBase.set_seed`` returns: the next seed in TorchRL's chain
-    (``seed`` itself with ``static_seed``).
-    """
-    root = int(torch.randint(0, 2**62, ())) if seed is None else int(seed)
-    bits = env_attribute(env, "seed_bits", 32)  # VMAS, PettingZoo and gymnasium take 32-bit seeds
-    env.base_env.set_seed(stream_seed(root, "spawn") % 2**bits)
-    pending = [env.transform]
-    while pending:  # the transforms of the stack, nested Composes included
-        t = pending.pop()
-        if isinstance(t, Compose):
-            pending.extend(t.transforms)
-        elif isinstance(getattr(t, "seed_stream", None), str):
-            t.set_seed(stream_seed(root, t.seed_stream))
-    return seed if seed is None or static_seed else seed_generator(seed)
-
-
-class _StackSeed:
-    """``env.set_seed`` of a goal stack: TorchRL's ``TransformedEnv.set_seed`` seeds its base env only."""
-
-    def __init__(self, env: TransformedEnv):
-        self.env = env
-
-    def __call__(self, seed: int | None = None, static_seed: bool = False) -> int | None:
-        return seed_stack(self.env, seed, static_seed)
+from .stack_seed import _StackSeed, seed_stack  # noqa: F401 - seed_stack re-exported
 
 
 class GoalConditioning(Transform):
